@@ -1,0 +1,130 @@
+"""Command line: parse arguments, load the config, call the job, print. Nothing else lives here."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any, Sequence
+
+from companion.config import Config, ConfigError, load_config, replace_section
+
+
+def _add_simulate(sub: Any) -> None:
+    p = sub.add_parser(
+        "simulate",
+        help="controller and plant in one process, in lockstep (the paper's Section V)",
+        description="Run the controller against the simulated plant in one process. "
+        "Reproduces the paper's Case 1 / Case 2 with configs/paper_case1.toml / paper_case2.toml.",
+    )
+    p.add_argument("--config", required=True, help="TOML config (e.g. configs/paper_case2.toml)")
+    p.add_argument("--duration", type=float, help="simulated seconds (default: the config's)")
+    p.add_argument("--transmit", choices=("event", "periodic"),
+                   help="event-triggered (36) or periodic streaming (default: the config's)")
+    p.add_argument("--periodic-hz", type=float, help="rate of --transmit periodic, Hz")
+    p.add_argument("--thrust", choices=("hold", "continuous"),
+                   help="hold thrust between transmissions, or apply it continuously (paper)")
+    p.add_argument("--ref-rate", type=float, default=0.0,
+                   help="reference delivered as position reports at this rate, Hz (0: continuous)")
+    p.add_argument("--ref-noise", type=float, default=0.0, help="report noise std, m")
+    p.add_argument("--ref-latency", type=float, default=0.0, help="report latency, s")
+    p.add_argument("--ref-drop", type=float, default=0.0, help="probability a report is lost")
+    p.add_argument("--seed", type=int, default=0, help="seed of disturbance and report noise")
+    p.add_argument("--out", type=Path, help="write the paper's figures (PNG) and CSV here")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="companion",
+        description="Event-triggered, observer-based fuzzy tracking control over MAVLink "
+        "(Kong, Liu, Zhao, Lam).",
+    )
+    sub = ap.add_subparsers(dest="command", required=True)
+    _add_simulate(sub)
+    return ap
+
+
+def _apply_overrides(cfg: Config, args: argparse.Namespace) -> Config:
+    changes: dict[str, Any] = {}
+    if args.transmit:
+        changes["transmit"] = args.transmit
+    if args.periodic_hz is not None:
+        if not args.periodic_hz > 0:
+            raise ConfigError(f"--periodic-hz must be > 0, got {args.periodic_hz}")
+        changes["periodic_hz"] = float(args.periodic_hz)
+    if args.thrust:
+        changes["thrust"] = args.thrust
+    return replace_section(cfg, "trigger", **changes) if changes else cfg
+
+
+def _print_summary(summary: dict[str, Any], cfg: Config) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"companion simulate: {cfg.source}")
+    table.add_column("figure")
+    table.add_column("value", justify="right")
+    for key, value in summary.items():
+        if isinstance(value, float):
+            value = f"{value:.6g}"
+        elif isinstance(value, dict):
+            value = ", ".join(
+                f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in value.items()
+            )
+        table.add_row(key, str(value))
+    Console().print(table)
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from companion.sim.metrics import summarize
+    from companion.sim.reference import ReportSettings
+    from companion.sim.runner import run
+
+    cfg = _apply_overrides(load_config(args.config), args)
+    reports = ReportSettings(args.ref_rate, args.ref_noise, args.ref_latency, args.ref_drop)
+    duration = cfg.simulation.duration_s if args.duration is None else args.duration
+    if not duration > 0:
+        raise ConfigError(f"--duration must be > 0, got {duration}")
+
+    if sys.stderr.isatty() and not args.json:
+        from rich.progress import Progress
+
+        with Progress(transient=True) as bar:
+            task = bar.add_task("simulating", total=duration)
+            res = run(cfg, reports, args.seed, duration, progress=lambda t: bar.update(task, completed=t))
+    else:
+        res = run(cfg, reports, args.seed, duration)
+    summary = summarize(res, cfg.simulation.settle_s)
+    summary["config"] = cfg.source
+    summary["seed"] = args.seed
+    summary["transmit"] = cfg.trigger.transmit
+    summary["thrust"] = cfg.trigger.thrust
+    if args.out:
+        from companion.sim.output import write_outputs
+
+        label = Path(cfg.source).stem
+        summary["files"] = [str(p) for p in write_outputs(res, args.out, label)]
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        _print_summary(summary, cfg)
+    return 1 if res.diverged else 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    handlers = {"simulate": cmd_simulate}
+    try:
+        return handlers[args.command](args)
+    except (ConfigError, ValueError) as exc:
+        print(f"companion {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"companion {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,269 @@
+"""Configuration: TOML files into frozen, validated dataclasses.
+
+Every section of a config file maps to one dataclass below; every key to one field.  Loading
+refuses unknown keys, missing keys, values of the wrong type or out of range, and a non-Hurwitz
+observer polynomial, with a message naming the key and the file.  Nothing here is mutable or
+global: the loaded ``Config`` is passed to whoever needs it.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+Vec3 = tuple[float, float, float]
+
+
+class ConfigError(ValueError):
+    """A configuration file is invalid; the message names the file and the key."""
+
+
+def _spec(*, positive: bool = False, nonneg: bool = False, choices: tuple[str, ...] = (),
+          length: int | None = None, default: Any = None, required: bool = True) -> Any:
+    meta = {"positive": positive, "nonneg": nonneg, "choices": choices, "length": length,
+            "required": required}
+    if required:
+        return field(metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleModel:
+    """What the controller knows of the vehicle."""
+
+    nominal_mass_kg: float = _spec(positive=True)  # m_o
+    gravity_m_s2: float = _spec(positive=True)  # g
+    # Normalized-thrust model for MAVLink: thrust_norm = T / thrust_max_n (0 = not flying MAVLink).
+    thrust_max_n: float = _spec(nonneg=True, required=False, default=0.0)
+
+
+@dataclass(frozen=True, slots=True)
+class ObserverConfig:
+    """High-gain observer (20) on the reference position."""
+
+    epsilon_s: float = _spec(positive=True)  # epsilon
+    lambda1: float = _spec()  # lambda_1: s^2 + lambda_1 s + 1 must be Hurwitz
+    pi1_0_m: Vec3 = _spec(length=3)  # pi_1(0)
+    pi2_0_m: Vec3 = _spec(length=3)  # pi_2(0) = epsilon * p_d_dot(0) estimate (m)
+
+
+@dataclass(frozen=True, slots=True)
+class GainsConfig:
+    """Controller gains of Tables I and II (diagonal matrices as 3-vectors)."""
+
+    k1_1_s: Vec3 = _spec(length=3, positive=True)  # K_1
+    k2_kg_s: Vec3 = _spec(length=3, positive=True)  # K_2
+    zeta_p_s: Vec3 = _spec(length=3, positive=True)  # zeta_p, filter (17)
+    zeta_v_s: Vec3 = _spec(length=3, positive=True)  # zeta_v, filter (31)
+    w_r: float = _spec(positive=True)  # w_r, body-rate law (37)
+    k_r: float = _spec(positive=True)  # k_r, body-rate law (37)
+    k_eta_kg_s: Vec3 = _spec(length=3, positive=True)  # K_eta, disturbance observer (27)-(28)
+    k_yaw_1_s: float = _spec(nonneg=True)  # proportional yaw law for Omega_hat_3
+    yaw_ref_rad: float = _spec()  # desired yaw
+
+
+@dataclass(frozen=True, slots=True)
+class FuzzyConfig:
+    """Fuzzy logic system (10)-(13) and adaptive law (34)."""
+
+    centers: tuple[float, ...] = _spec()  # c_k: rule k uses centre c_k on every input of Z
+    width_sq: float = _spec(positive=True)  # xi^2: membership exp(-(z - c)^2 / xi^2)
+    gamma: float = _spec(positive=True)  # Gamma = gamma * I
+    sigma: float = _spec(positive=True)  # sigma of (34)
+    law: str = _spec(choices=("printed", "lyapunov"))  # sign of the e_v term, PAPER-NOTES 6
+
+
+@dataclass(frozen=True, slots=True)
+class TriggerConfig:
+    """Event-trigger rule (36) plus what a MAVLink link needs."""
+
+    theta: Vec3 = _spec(length=3, nonneg=True)  # vartheta_1..3
+    y: float = _spec(positive=True)  # y
+    max_silence_s: float = _spec(positive=True)  # keep-alive bound (< PX4 COM_OF_LOSS_T)
+    thrust_deviation_n: float = _spec(nonneg=True)  # 0 = off; else send when |T - T_held| >= it
+    transmit: str = _spec(choices=("event", "periodic"))
+    periodic_hz: float = _spec(positive=True)  # used when transmit = "periodic"
+    thrust: str = _spec(choices=("hold", "continuous"))  # ZOH thrust, or paper's continuous
+
+
+@dataclass(frozen=True, slots=True)
+class LimitsConfig:
+    """Saturations of a real vehicle; 0 means off (the paper configs)."""
+
+    thrust_max_n: float = _spec(nonneg=True)
+    rate_max_rad_s: float = _spec(nonneg=True)
+
+
+@dataclass(frozen=True, slots=True)
+class ReferenceConfig:
+    """Reference trajectory (40): [sin wt, cos wt, z0 + a sin wt] (+ offset)."""
+
+    kind: str = _spec(choices=("paper40",))
+    z_sign: float = _spec()  # +1: z = 2 + 0.5 sin t as printed; -1: altitude (NED z up is negative)
+    offset_ned_m: Vec3 = _spec(length=3)
+
+
+@dataclass(frozen=True, slots=True)
+class SimulationConfig:
+    """In-process simulation: control rate, horizon, initial conditions."""
+
+    dt_s: float = _spec(positive=True)
+    duration_s: float = _spec(positive=True)
+    p0_ned_m: Vec3 = _spec(length=3)
+    v0_ned_m_s: Vec3 = _spec(length=3)
+    settle_s: float = _spec(nonneg=True)  # metrics are taken over t >= settle_s
+
+
+@dataclass(frozen=True, slots=True)
+class PlantConfig:
+    """The simulated vehicle's truth (unknown to the controller)."""
+
+    mass_kg: float = _spec(positive=True)
+    gravity_m_s2: float = _spec(positive=True)
+    disturbance: bool = _spec()
+    disturbance_tau_s: Vec3 = _spec(length=3, positive=True)
+    disturbance_gain_m_s2: Vec3 = _spec(length=3, nonneg=True)
+    noise_sample_s: float = _spec(positive=True)
+
+
+@dataclass(frozen=True, slots=True)
+class Config:
+    """A whole configuration file."""
+
+    vehicle: VehicleModel
+    observer: ObserverConfig
+    gains: GainsConfig
+    fuzzy: FuzzyConfig
+    trigger: TriggerConfig
+    limits: LimitsConfig
+    reference: ReferenceConfig
+    simulation: SimulationConfig
+    plant: PlantConfig
+    source: str = "<memory>"
+
+
+_SECTION_TYPES = {
+    "vehicle": VehicleModel, "observer": ObserverConfig, "gains": GainsConfig,
+    "fuzzy": FuzzyConfig, "trigger": TriggerConfig, "limits": LimitsConfig,
+    "reference": ReferenceConfig, "simulation": SimulationConfig, "plant": PlantConfig,
+}
+
+
+def _convert(value: Any, f: Any, where: str) -> Any:
+    meta = f.metadata
+    tname = str(f.type)
+    if tname == "bool":
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: expected true or false, got {value!r}")
+        return value
+    if tname == "str":
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}: expected a string, got {value!r}")
+        if meta["choices"] and value not in meta["choices"]:
+            raise ConfigError(f"{where}: must be one of {', '.join(meta['choices'])}; got {value!r}")
+        return value
+    if tname.startswith(("Vec3", "tuple")):
+        if not isinstance(value, list) or not all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) for x in value
+        ):
+            raise ConfigError(f"{where}: expected a list of numbers, got {value!r}")
+        n = meta["length"]
+        if n is not None and len(value) != n:
+            raise ConfigError(f"{where}: expected {n} numbers, got {len(value)}")
+        if not value:
+            raise ConfigError(f"{where}: expected at least one number")
+        items = [float(x) for x in value]
+        for x in items:
+            _check_number(x, meta, where)
+        return tuple(items)
+    if not isinstance(value, (int, float)) or isinstance(value, bool):
+        raise ConfigError(f"{where}: expected a number, got {value!r}")
+    x = float(value)
+    _check_number(x, meta, where)
+    return x
+
+
+def _check_number(x: float, meta: Any, where: str) -> None:
+    if not math.isfinite(x):
+        raise ConfigError(f"{where}: must be finite, got {x}")
+    if meta["positive"] and not x > 0.0:
+        raise ConfigError(f"{where}: must be > 0, got {x}")
+    if meta["nonneg"] and x < 0.0:
+        raise ConfigError(f"{where}: must be >= 0, got {x}")
+
+
+def _build_section(name: str, table: Any, source: str) -> Any:
+    cls = _SECTION_TYPES[name]
+    if not isinstance(table, dict):
+        raise ConfigError(f"{source}: [{name}] must be a table")
+    known = {f.name: f for f in fields(cls)}
+    for key in table:
+        if key not in known:
+            raise ConfigError(f"{source}: unknown key '{name}.{key}' (known: {', '.join(known)})")
+    values = {}
+    for key, f in known.items():
+        where = f"{source}: '{name}.{key}'"
+        if key not in table:
+            if f.metadata["required"]:
+                raise ConfigError(f"{where} is missing")
+            continue
+        values[key] = _convert(table[key], f, where)
+    return cls(**values)
+
+
+def config_from_dict(data: dict[str, Any], source: str = "<memory>") -> Config:
+    """Build and validate a ``Config`` from a parsed TOML document."""
+    for key in data:
+        if key not in _SECTION_TYPES:
+            raise ConfigError(
+                f"{source}: unknown section '[{key}]' (known: {', '.join(_SECTION_TYPES)})"
+            )
+    sections = {}
+    for name in _SECTION_TYPES:
+        if name not in data:
+            raise ConfigError(f"{source}: section '[{name}]' is missing")
+        sections[name] = _build_section(name, data[name], source)
+    cfg = Config(**sections, source=source)
+    _check_cross(cfg)
+    return cfg
+
+
+def _check_cross(cfg: Config) -> None:
+    src = cfg.source
+    # s^2 + lambda_1 s + 1 is Hurwitz iff lambda_1 > 0 (Lemma 1 with n = 2).
+    if not cfg.observer.lambda1 > 0.0:
+        raise ConfigError(
+            f"{src}: 'observer.lambda1' = {cfg.observer.lambda1} makes s^2 + lambda1 s + 1 "
+            "non-Hurwitz (needs lambda1 > 0)"
+        )
+    if cfg.trigger.max_silence_s >= 1.0:
+        raise ConfigError(
+            f"{src}: 'trigger.max_silence_s' = {cfg.trigger.max_silence_s} s must be below PX4's "
+            "COM_OF_LOSS_T (1 s) or the autopilot leaves OFFBOARD"
+        )
+    if cfg.reference.z_sign not in (1.0, -1.0):
+        raise ConfigError(f"{src}: 'reference.z_sign' must be 1 or -1, got {cfg.reference.z_sign}")
+
+
+def load_config(path: str | Path) -> Config:
+    """Load a TOML config file; raises ``ConfigError`` naming the file and key on any problem."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read config ({exc.strerror})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+    return config_from_dict(data, source=str(path))
+
+
+def replace_section(cfg: Config, section: str, **changes: Any) -> Config:
+    """A copy of ``cfg`` with some fields of one section changed (used by CLI overrides)."""
+    from dataclasses import replace
+
+    return replace(cfg, **{section: replace(getattr(cfg, section), **changes)})

@@ -1,0 +1,1 @@
+"""Pure control core: no I/O, no clock, no sockets. State in, command out, time step passed in."""

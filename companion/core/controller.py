@@ -1,0 +1,299 @@
+"""The paper's controller, Section IV: one pure step, state in, command out, dt passed in.
+
+Per step, in this order (equation numbers of the paper):
+
+1. integrate the disturbance observer (27) and the adaptive law (34) over the elapsed step with
+   the inputs held from the previous step (both exactly: they are linear in their own state);
+2. high-gain observer (20) with the new reference sample: p_d_dot_hat = pi2 / epsilon;
+3. e_p (14), virtual control alpha_bar (19), DSC filter (17) -> alpha, alpha_dot;
+4. e_v (15), fuzzy basis varpi(Z) (12), D_hat (28), intermediate force f_bar_d (33);
+5. DSC filter (31) -> f_d, f_d_dot; T_d = |f_d|, r3d = -f_d / T_d (6),
+   r3d_dot = -(I - r3d r3d^T) f_d_dot / T_d (PAPER-NOTES 3);
+6. thrust T = T_d r3^T r3d, from (5) (PAPER-NOTES 2);
+7. body rates Omega_hat (37), with a proportional yaw law as its free third component;
+8. trigger rule (36) and the keep-alive: transmit or hold (zero-order hold of Omega and,
+   by default, of T: both travel in one MAVLink message).
+
+The filters (17), (31) are integrated exactly for a held input (first-order lag), so the step
+is stable for any dt.  Everything is scalar Python on tuples: numpy's per-call overhead on
+3-vectors costs more than the arithmetic (see benchmarks/bench_core.py).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+from companion.core.fuzzy import adapt, fuzzy_basis
+from companion.core.observer import ObserverState, discrete_matrices
+from companion.core.trigger import TriggerParams, decide
+
+Vec3 = tuple[float, float, float]
+Mat3 = tuple[float, float, float, float, float, float, float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerParams:
+    """Everything the step needs, in the units of the paper (SI)."""
+
+    m_o_kg: float  # nominal mass m_o
+    g_m_s2: float  # g
+    epsilon_s: float  # observer (20)
+    lambda1: float
+    k1: Vec3  # K_1 diagonal, 1/s
+    k2: Vec3  # K_2 diagonal, kg/s
+    zeta_p_s: Vec3  # filter (17)
+    zeta_v_s: Vec3  # filter (31)
+    w_r: float
+    k_r: float
+    k_eta: Vec3  # K_eta diagonal, kg/s
+    k_yaw_1_s: float
+    yaw_ref_rad: float
+    centers: tuple[float, ...]  # fuzzy centres c_k
+    inv_width_sq: float  # 1 / xi^2
+    gamma: float  # Gamma = gamma I
+    sigma: float
+    law_sign: float  # -1: (34) as printed; +1: the Lyapunov-consistent sign
+    trigger: TriggerParams
+    thrust_hold: bool  # True: T held between transmissions (one MAVLink message)
+    thrust_max_n: float  # 0 = no saturation
+    rate_max_rad_s: float  # 0 = no saturation
+    pi1_0_m: Vec3 = (0.0, 0.0, 0.0)
+    pi2_0_m: Vec3 = (0.0, 0.0, 0.0)
+
+
+class Measurement(NamedTuple):
+    """What the controller receives at one step."""
+
+    p_ned_m: Vec3
+    v_ned_m_s: Vec3
+    r_body_to_ned: Mat3  # row-major R
+    p_ref_ned_m: Vec3  # reference sample p_d (the target's reported position + offset)
+
+
+class ControllerState(NamedTuple):
+    """The controller's memory between steps (a value: each step returns a new one)."""
+
+    t_s: float
+    obs: ObserverState
+    alpha_m_s: Vec3  # alpha, output of filter (17)
+    f_d_n: Vec3  # f_d, output of filter (31)
+    eta_hat: Vec3  # eta_hat of (27)
+    theta: tuple[float, ...]  # Theta_hat, l x 3 flat
+    varpi_held: tuple[float, ...]  # inputs of (34) held over the next step
+    e_v_held: Vec3
+    eta_goal: Vec3  # (27) relaxes eta_hat towards this with rate K_eta / m_o over the next step
+    omega_held_rad_s: Vec3  # last transmitted Omega
+    thrust_held_n: float  # last transmitted T
+    t_last_tx_s: float | None
+
+
+class StepOutput(NamedTuple):
+    """Command and the signals the figures and the flight recorder need."""
+
+    transmit: bool
+    cause: str  # "" when nothing is transmitted
+    thrust_n: float  # thrust applied over the next step (held or continuous)
+    omega_frd_rad_s: Vec3  # body rates applied over the next step (held)
+    thrust_cmd_n: float  # T of this step
+    omega_hat_rad_s: Vec3  # Omega_hat of (37)
+    trigger_value: float  # left-hand side of (36b)
+    p_ref_dot_hat_m_s: Vec3
+    e_p_m: Vec3
+    e_v_m_s: Vec3
+    d_hat_n: Vec3
+    varpi_theta_n: Vec3  # Theta_hat^T varpi(Z)
+    r3d: Vec3
+
+
+def _clamp(x: float, lim: float) -> float:
+    return x if lim <= 0.0 else (lim if x > lim else (-lim if x < -lim else x))
+
+
+def init_state(p: ControllerParams, m: Measurement, t_s: float) -> ControllerState:
+    """Initial memory (PAPER-NOTES 7): alpha(0) = alpha_bar(0), f_d(0) = f_bar_d(0),
+    eta_hat(0) = -K_eta e_v(0) so that D_hat(0) = 0, Theta_hat(0) = 0."""
+    obs = ObserverState(p.pi1_0_m, p.pi2_0_m)
+    inv_eps = 1.0 / p.epsilon_s
+    pos, vel, ref = m.p_ned_m, m.v_ned_m_s, m.p_ref_ned_m
+    e_p = tuple(pos[i] - ref[i] for i in range(3))
+    alpha = tuple(-p.k1[i] * e_p[i] + p.pi2_0_m[i] * inv_eps for i in range(3))
+    e_v = tuple(vel[i] - alpha[i] for i in range(3))
+    eta = tuple(-p.k_eta[i] * e_v[i] for i in range(3))
+    ge3 = (0.0, 0.0, p.g_m_s2)
+    # f_bar_d (33) with alpha_dot = 0, Theta_hat = 0 and D_hat = 0
+    f_d = tuple(-p.k2[i] * e_v[i] - e_p[i] - p.m_o_kg * ge3[i] for i in range(3))
+    n = len(p.centers)
+    zero3 = (0.0, 0.0, 0.0)
+    return ControllerState(
+        t_s, obs, alpha, f_d, eta, (0.0,) * (3 * n), (0.0,) * n, zero3, eta,  # type: ignore[arg-type]
+        zero3, 0.0, None,
+    )
+
+
+def step(
+    p: ControllerParams, s: ControllerState, m: Measurement, dt_s: float
+) -> tuple[ControllerState, StepOutput]:
+    """One control step at time ``s.t_s + dt_s``; see the module docstring for the order."""
+    if not dt_s > 0.0:
+        dt_s = 0.0
+    t_s = s.t_s + dt_s
+    m_o = p.m_o_kg
+    g = p.g_m_s2
+
+    # 1. disturbance observer (27) and adaptive law (34) over the elapsed step
+    eta = s.eta_hat
+    theta = s.theta
+    if dt_s > 0.0:
+        goal = s.eta_goal
+        k_eta = p.k_eta
+        eta = (
+            goal[0] + (eta[0] - goal[0]) * math.exp(-k_eta[0] / m_o * dt_s),
+            goal[1] + (eta[1] - goal[1]) * math.exp(-k_eta[1] / m_o * dt_s),
+            goal[2] + (eta[2] - goal[2]) * math.exp(-k_eta[2] / m_o * dt_s),
+        )
+        theta = adapt(theta, s.varpi_held, s.e_v_held, p.gamma, p.sigma, p.law_sign, dt_s)
+
+    # 2. high-gain observer (20)
+    ref = m.p_ref_ned_m
+    p1, p2 = s.obs
+    if dt_s > 0.0:
+        a11, a12, a21, a22, b1, b2 = discrete_matrices(p.epsilon_s, p.lambda1, dt_s)
+        p1, p2 = (
+            (a11 * p1[0] + a12 * p2[0] + b1 * ref[0], a11 * p1[1] + a12 * p2[1] + b1 * ref[1],
+             a11 * p1[2] + a12 * p2[2] + b1 * ref[2]),
+            (a21 * p1[0] + a22 * p2[0] + b2 * ref[0], a21 * p1[1] + a22 * p2[1] + b2 * ref[1],
+             a21 * p1[2] + a22 * p2[2] + b2 * ref[2]),
+        )
+    inv_eps = 1.0 / p.epsilon_s
+    vdx, vdy, vdz = p2[0] * inv_eps, p2[1] * inv_eps, p2[2] * inv_eps
+
+    # 3. e_p (14), alpha_bar (19), filter (17)
+    pos = m.p_ned_m
+    epx, epy, epz = pos[0] - ref[0], pos[1] - ref[1], pos[2] - ref[2]
+    k1 = p.k1
+    abx, aby, abz = -k1[0] * epx + vdx, -k1[1] * epy + vdy, -k1[2] * epz + vdz
+    al = s.alpha_m_s
+    zp = p.zeta_p_s
+    if dt_s > 0.0:
+        cx = 1.0 - math.exp(-dt_s / zp[0])
+        cy = 1.0 - math.exp(-dt_s / zp[1])
+        cz = 1.0 - math.exp(-dt_s / zp[2])
+        al = (al[0] + cx * (abx - al[0]), al[1] + cy * (aby - al[1]), al[2] + cz * (abz - al[2]))
+    adx, ady, adz = (abx - al[0]) / zp[0], (aby - al[1]) / zp[1], (abz - al[2]) / zp[2]
+
+    # 4. e_v (15), fuzzy basis (12), D_hat (28), f_bar_d (33)
+    vel = m.v_ned_m_s
+    evx, evy, evz = vel[0] - al[0], vel[1] - al[1], vel[2] - al[2]
+    varpi = fuzzy_basis((epx, epy, epz, evx, evy, evz, 0.0, 0.0, g), p.centers, p.inv_width_sq)
+    tvx = tvy = tvz = 0.0
+    j = 0
+    for wk in varpi:
+        tvx += theta[j] * wk
+        tvy += theta[j + 1] * wk
+        tvz += theta[j + 2] * wk
+        j += 3
+    ke = p.k_eta
+    dhx, dhy, dhz = eta[0] + ke[0] * evx, eta[1] + ke[1] * evy, eta[2] + ke[2] * evz
+    k2 = p.k2
+    fbx = -k2[0] * evx - epx + m_o * adx - tvx - dhx
+    fby = -k2[1] * evy - epy + m_o * ady - tvy - dhy
+    fbz = -k2[2] * evz - epz - m_o * (g - adz) - tvz - dhz
+
+    # 5. filter (31), thrust direction (6) and its derivative
+    fd = s.f_d_n
+    zv = p.zeta_v_s
+    if dt_s > 0.0:
+        cx = 1.0 - math.exp(-dt_s / zv[0])
+        cy = 1.0 - math.exp(-dt_s / zv[1])
+        cz = 1.0 - math.exp(-dt_s / zv[2])
+        fd = (fd[0] + cx * (fbx - fd[0]), fd[1] + cy * (fby - fd[1]), fd[2] + cz * (fbz - fd[2]))
+    fdx_dot, fdy_dot, fdz_dot = (fbx - fd[0]) / zv[0], (fby - fd[1]) / zv[1], (fbz - fd[2]) / zv[2]
+    t_d = math.sqrt(fd[0] * fd[0] + fd[1] * fd[1] + fd[2] * fd[2])
+    r = m.r_body_to_ned
+    r3x, r3y, r3z = r[2], r[5], r[8]
+    if t_d > 1e-9:
+        inv_td = 1.0 / t_d
+        rdx, rdy, rdz = -fd[0] * inv_td, -fd[1] * inv_td, -fd[2] * inv_td
+        proj = rdx * fdx_dot + rdy * fdy_dot + rdz * fdz_dot
+        rddx = -(fdx_dot - rdx * proj) * inv_td
+        rddy = -(fdy_dot - rdy * proj) * inv_td
+        rddz = -(fdz_dot - rdz * proj) * inv_td
+    else:  # no force asked for: keep the current thrust axis, no feed-forward
+        rdx, rdy, rdz = r3x, r3y, r3z
+        rddx = rddy = rddz = 0.0
+
+    # 6. thrust magnitude from (5): T = T_d r3^T r3d
+    cos_err = r3x * rdx + r3y * rdy + r3z * rdz
+    thrust = t_d * cos_err
+    if p.thrust_max_n > 0.0:
+        thrust = 0.0 if thrust < 0.0 else (p.thrust_max_n if thrust > p.thrust_max_n else thrust)
+
+    # 7. body-rate law (37): diag(1,1,0)[R^T S(r3d) r3d_dot + w_r/k_r S(e3) R^T r3d
+    #    + T_d/k_r S(e3) R^T e_v] + Omega_hat_3 e3, with S(e3) x = (-x_2, x_1, 0)
+    cx_ = rdy * rddz - rdz * rddy
+    cy_ = rdz * rddx - rdx * rddz
+    cz_ = rdx * rddy - rdy * rddx
+    # R^T x components 1 and 2 (body x, y): (R^T x)_j = sum_i R[i][j] x_i
+    ff_x = r[0] * cx_ + r[3] * cy_ + r[6] * cz_
+    ff_y = r[1] * cx_ + r[4] * cy_ + r[7] * cz_
+    bd_x = r[0] * rdx + r[3] * rdy + r[6] * rdz
+    bd_y = r[1] * rdx + r[4] * rdy + r[7] * rdz
+    bv_x = r[0] * evx + r[3] * evy + r[6] * evz
+    bv_y = r[1] * evx + r[4] * evy + r[7] * evz
+    kw = p.w_r / p.k_r
+    kt = t_d / p.k_r
+    omx = ff_x - kw * bd_y - kt * bv_y
+    omy = ff_y + kw * bd_x + kt * bv_x
+    yaw_err = p.yaw_ref_rad - math.atan2(r[3], r[0])
+    yaw_err = (yaw_err + math.pi) % (2.0 * math.pi) - math.pi
+    omz = p.k_yaw_1_s * yaw_err
+    lim = p.rate_max_rad_s
+    if lim > 0.0:
+        omx, omy, omz = _clamp(omx, lim), _clamp(omy, lim), _clamp(omz, lim)
+
+    # 8. trigger (36) on b = Omega_held - Omega_hat, and the transmission policy
+    oh = s.omega_held_rad_s
+    bx, by, bz = oh[0] - omx, oh[1] - omy, oh[2] - omz
+    tp = p.trigger
+    s_sq = 1.0 - cos_err * cos_err  # ||S(r3) r3d||^2 for unit vectors
+    value = (bx * bx + by * by + bz * bz) * (
+        tp.theta1 * (epx * epx + epy * epy + epz * epz)
+        + tp.theta2 * (evx * evx + evy * evy + evz * evz)
+        + tp.theta3 * (s_sq if s_sq > 0.0 else 0.0)
+        + tp.y
+    )
+    # the thrust term only exists because thrust is held; with continuous thrust it is void
+    thrust_err = abs(thrust - s.thrust_held_n) if p.thrust_hold else 0.0
+    cause = decide(tp, t_s, s.t_last_tx_s, value, thrust_err)
+    finite = math.isfinite(thrust) and math.isfinite(omx) and math.isfinite(omy) \
+        and math.isfinite(omz)
+    if cause and finite:
+        omega_held = (omx, omy, omz)
+        thrust_held = thrust
+        t_last = t_s
+    else:  # a non-finite command is never transmitted: hold the last one
+        cause = ""
+        omega_held = oh
+        thrust_held = s.thrust_held_n
+        t_last = s.t_last_tx_s
+    thrust_applied = thrust_held if (p.thrust_hold or not finite) else thrust
+
+    # Inputs of (27) and (34) held over the next step; (27) uses the force actually applied.
+    fax, fay, faz = -thrust_applied * r3x, -thrust_applied * r3y, -thrust_applied * r3z
+    eta_goal = (
+        -(fax - m_o * adx + tvx + ke[0] * evx),
+        -(fay - m_o * ady + tvy + ke[1] * evy),
+        -(faz + m_o * (g - adz) + tvz + ke[2] * evz),
+    )
+    e_v = (evx, evy, evz)
+    new_state = ControllerState(
+        t_s, ObserverState(p1, p2), al, fd, eta, theta, varpi, e_v, eta_goal,
+        omega_held, thrust_held, t_last,
+    )
+    out = StepOutput(
+        bool(cause), cause, thrust_applied, omega_held, thrust, (omx, omy, omz), value,
+        (vdx, vdy, vdz), (epx, epy, epz), e_v, (dhx, dhy, dhz), (tvx, tvy, tvz), (rdx, rdy, rdz),
+    )
+    return new_state, out

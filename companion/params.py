@@ -1,0 +1,42 @@
+"""From a loaded ``Config`` to the parameter values of the core and of the simulated plant."""
+
+from __future__ import annotations
+
+from companion.config import Config
+from companion.core.controller import ControllerParams
+from companion.core.trigger import TriggerParams
+
+
+def controller_params(cfg: Config) -> ControllerParams:
+    """The controller's parameters (Tables I/II) as the pure core wants them."""
+    tr = cfg.trigger
+    return ControllerParams(
+        m_o_kg=cfg.vehicle.nominal_mass_kg,
+        g_m_s2=cfg.vehicle.gravity_m_s2,
+        epsilon_s=cfg.observer.epsilon_s,
+        lambda1=cfg.observer.lambda1,
+        k1=cfg.gains.k1_1_s,
+        k2=cfg.gains.k2_kg_s,
+        zeta_p_s=cfg.gains.zeta_p_s,
+        zeta_v_s=cfg.gains.zeta_v_s,
+        w_r=cfg.gains.w_r,
+        k_r=cfg.gains.k_r,
+        k_eta=cfg.gains.k_eta_kg_s,
+        k_yaw_1_s=cfg.gains.k_yaw_1_s,
+        yaw_ref_rad=cfg.gains.yaw_ref_rad,
+        centers=cfg.fuzzy.centers,
+        inv_width_sq=1.0 / cfg.fuzzy.width_sq,
+        gamma=cfg.fuzzy.gamma,
+        sigma=cfg.fuzzy.sigma,
+        law_sign=-1.0 if cfg.fuzzy.law == "printed" else 1.0,
+        trigger=TriggerParams(
+            theta1=tr.theta[0], theta2=tr.theta[1], theta3=tr.theta[2], y=tr.y,
+            max_silence_s=tr.max_silence_s, thrust_deviation_n=tr.thrust_deviation_n,
+            periodic=tr.transmit == "periodic", period_s=1.0 / tr.periodic_hz,
+        ),
+        thrust_hold=tr.thrust == "hold",
+        thrust_max_n=cfg.limits.thrust_max_n,
+        rate_max_rad_s=cfg.limits.rate_max_rad_s,
+        pi1_0_m=cfg.observer.pi1_0_m,
+        pi2_0_m=cfg.observer.pi2_0_m,
+    )

@@ -1,0 +1,1 @@
+"""In-process lockstep simulation of the controller and the plant."""

@@ -1,0 +1,152 @@
+"""Controller and plant in one process, in lockstep: the in-process simulation.
+
+At each control instant t_k the controller sees the plant's true state and the newest reference
+report, and its command is applied to the plant over [t_k, t_k + dt).  The same pure
+``companion.core`` step runs here, in replay and in flight.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from companion.config import Config
+from companion.core.controller import Measurement, init_state, step
+from companion.core.fuzzy import theta_norm
+from companion.params import controller_params
+from companion.sim.reference import ReportSettings, ReportStream, paper_reference
+from sitl_mock import dynamics
+
+DIVERGED_EP_M = 1e3  # |e_p| beyond this (or non-finite) ends the run as diverged
+
+
+@dataclass(frozen=True, slots=True)
+class SimResult:
+    """Time series of one run (arrays of shape (n,) or (n, 3)) and its transmissions."""
+
+    t_s: np.ndarray
+    p_ned_m: np.ndarray
+    p_d_ned_m: np.ndarray  # true reference (40)
+    p_ref_ned_m: np.ndarray  # the reference sample the controller saw
+    p_ref_dot_hat_m_s: np.ndarray
+    e_p_m: np.ndarray  # p - p_d, against the true reference
+    thrust_n: np.ndarray  # applied (held) thrust
+    thrust_cmd_n: np.ndarray  # T of each step
+    omega_frd_rad_s: np.ndarray  # applied (held) body rates
+    omega_hat_rad_s: np.ndarray
+    theta_norm: np.ndarray
+    d_hat_n: np.ndarray
+    d_true_n: np.ndarray  # compound disturbance the observer must supply (see run())
+    r3_dot_r3d: np.ndarray
+    trigger_value: np.ndarray
+    tx_t_s: np.ndarray  # transmission instants
+    tx_cause: tuple[str, ...]
+    diverged: bool
+    wall_s: float
+    dt_s: float
+
+
+def run(
+    cfg: Config,
+    reports: ReportSettings = ReportSettings(),
+    seed: int = 0,
+    duration_s: float | None = None,
+    progress: Callable[[float], None] | None = None,
+    step_ns: list[int] | None = None,
+) -> SimResult:
+    """Simulate ``cfg`` in lockstep; one ``seed`` gives one run, bit for bit.
+
+    The "true" compound disturbance plotted beside D_hat is what (24) leaves to the observer
+    given the current fuzzy estimate: D = m_o v_dot - f - m_o g e3 - Theta_hat^T varpi
+    = m_o d + (m_o / m - 1) f - Theta_hat^T varpi, computed from the plant's truth.
+
+    ``step_ns``, when given, receives the duration of every controller step (benchmarks only).
+    """
+    sim = cfg.simulation
+    dt = sim.dt_s
+    duration = sim.duration_s if duration_s is None else duration_s
+    n = int(round(duration / dt)) + 1
+    seeds = np.random.SeedSequence(seed).spawn(2)
+    rng_plant = np.random.default_rng(seeds[0])
+    stream = ReportStream(cfg.reference, reports, np.random.default_rng(seeds[1]))
+    pc = cfg.plant
+    plant_p = dynamics.PlantParams(
+        mass_kg=pc.mass_kg, gravity_m_s2=pc.gravity_m_s2, disturbance=pc.disturbance,
+        disturbance_tau_s=pc.disturbance_tau_s, disturbance_gain_m_s2=pc.disturbance_gain_m_s2,
+        noise_sample_s=pc.noise_sample_s,
+    )
+    cp = controller_params(cfg)
+    x = dynamics.initial_state(sim.p0_ned_m, sim.v0_ned_m_s)
+    m_o, m_true = cp.m_o_kg, pc.mass_kg
+
+    cols = {k: np.full((n, 3), np.nan) for k in (
+        "p", "pd", "pref", "vdh", "ep", "om", "omh", "dh", "dt")}
+    sc = {k: np.full(n, np.nan) for k in ("thr", "thc", "thn", "cos", "trg")}
+    tx_t: list[float] = []
+    tx_c: list[str] = []
+    state = None
+    diverged = False
+    wall0 = time.perf_counter()
+    last = 0
+    for k in range(n):
+        t = k * dt
+        _, p_ref = stream.at(t)
+        meas = Measurement(x.p_ned_m, x.v_ned_m_s, x.r_body_to_ned, p_ref)
+        if state is None:
+            state = init_state(cp, meas, t)
+            state, out = step(cp, state, meas, 0.0)
+        elif step_ns is None:
+            state, out = step(cp, state, meas, dt)
+        else:
+            t0 = time.perf_counter_ns()
+            state, out = step(cp, state, meas, dt)
+            step_ns.append(time.perf_counter_ns() - t0)
+        pd = paper_reference(cfg.reference, t)
+        p = x.p_ned_m
+        ep = (p[0] - pd[0], p[1] - pd[1], p[2] - pd[2])
+        r = x.r_body_to_ned
+        r3 = (r[2], r[5], r[8])
+        f = tuple(-out.thrust_n * c for c in r3)
+        d = x.d_ned_m_s2
+        cols["p"][k] = p
+        cols["pd"][k] = pd
+        cols["pref"][k] = p_ref
+        cols["vdh"][k] = out.p_ref_dot_hat_m_s
+        cols["ep"][k] = ep
+        cols["om"][k] = out.omega_frd_rad_s
+        cols["omh"][k] = out.omega_hat_rad_s
+        cols["dh"][k] = out.d_hat_n
+        cols["dt"][k] = [m_o * d[i] + (m_o / m_true - 1.0) * f[i] - out.varpi_theta_n[i]
+                         for i in range(3)]
+        sc["thr"][k] = out.thrust_n
+        sc["thc"][k] = out.thrust_cmd_n
+        sc["thn"][k] = theta_norm(state.theta)
+        sc["cos"][k] = r3[0] * out.r3d[0] + r3[1] * out.r3d[1] + r3[2] * out.r3d[2]
+        sc["trg"][k] = out.trigger_value
+        if out.transmit:
+            tx_t.append(t)
+            tx_c.append(out.cause)
+        last = k
+        e_norm = math.sqrt(ep[0] ** 2 + ep[1] ** 2 + ep[2] ** 2)
+        if not math.isfinite(e_norm) or e_norm > DIVERGED_EP_M or not math.isfinite(out.thrust_n):
+            diverged = True
+            break
+        if k + 1 < n:
+            x = dynamics.step(plant_p, x, out.thrust_n, out.omega_frd_rad_s, dt, rng_plant)
+        if progress is not None and k % 1000 == 0:
+            progress(t)
+    wall = time.perf_counter() - wall0
+    keep = slice(0, last + 1)
+    return SimResult(
+        t_s=np.arange(last + 1) * dt, p_ned_m=cols["p"][keep], p_d_ned_m=cols["pd"][keep],
+        p_ref_ned_m=cols["pref"][keep], p_ref_dot_hat_m_s=cols["vdh"][keep],
+        e_p_m=cols["ep"][keep], thrust_n=sc["thr"][keep], thrust_cmd_n=sc["thc"][keep],
+        omega_frd_rad_s=cols["om"][keep], omega_hat_rad_s=cols["omh"][keep],
+        theta_norm=sc["thn"][keep], d_hat_n=cols["dh"][keep], d_true_n=cols["dt"][keep],
+        r3_dot_r3d=sc["cos"][keep], trigger_value=sc["trg"][keep],
+        tx_t_s=np.array(tx_t), tx_cause=tuple(tx_c), diverged=diverged, wall_s=wall, dt_s=dt,
+    )

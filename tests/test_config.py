@@ -1,0 +1,66 @@
+"""Bad configuration is refused with a message naming the key and the file."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from companion.config import ConfigError, load_config
+
+CASE2 = Path("configs/paper_case2.toml").read_text()
+
+
+def _write(tmp_path, text):
+    p = tmp_path / "bad.toml"
+    p.write_text(text)
+    return p
+
+
+@pytest.mark.parametrize("name", ["paper_case1", "paper_case2"])
+def test_shipped_configs_load(name):
+    cfg = load_config(f"configs/{name}.toml")
+    assert cfg.plant.mass_kg == 0.53 and cfg.vehicle.nominal_mass_kg < cfg.plant.mass_kg
+
+
+@pytest.mark.parametrize(
+    "old, new, words",
+    [
+        ("w_r = 2.0", "w_r = 2.0\nw_rr = 3.0", ["gains.w_rr", "unknown"]),
+        ("k_r = 12.0", "k_r = -12.0", ["gains.k_r", "> 0"]),
+        ("k2_kg_s = [1.8, 1.6, 0.91]", "k2_kg_s = [1.8, -1.6, 0.91]", ["gains.k2_kg_s", "> 0"]),
+        ("lambda1 = 1.6", "lambda1 = -0.5", ["observer.lambda1", "Hurwitz"]),
+        ("epsilon_s = 0.08", "", ["observer.epsilon_s", "missing"]),
+        ("sigma = 0.2", "sigma = \"x\"", ["fuzzy.sigma", "number"]),
+        ("zeta_p_s = [0.02, 0.02, 0.02]", "zeta_p_s = [0.02, 0.02]", ["gains.zeta_p_s", "3"]),
+        ("law = \"printed\"", "law = \"other\"", ["fuzzy.law", "printed"]),
+        ("max_silence_s = 0.5", "max_silence_s = 1.5", ["trigger.max_silence_s", "COM_OF_LOSS_T"]),
+    ],
+)
+def test_bad_values_are_refused_naming_key_and_file(tmp_path, old, new, words):
+    assert old in CASE2
+    path = _write(tmp_path, CASE2.replace(old, new, 1))
+    with pytest.raises(ConfigError) as err:
+        load_config(path)
+    msg = str(err.value)
+    assert str(path) in msg
+    for w in words:
+        assert w in msg
+
+
+def test_unknown_section_and_bad_toml(tmp_path):
+    with pytest.raises(ConfigError, match=r"unknown section '\[extra\]'"):
+        load_config(_write(tmp_path, CASE2 + "\n[extra]\na = 1\n"))
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_config(_write(tmp_path, "[vehicle\n"))
+    with pytest.raises(ConfigError, match="cannot read"):
+        load_config(tmp_path / "nope.toml")
+
+
+def test_cli_reports_a_bad_config_in_one_line_and_exits_2(tmp_path):
+    path = _write(tmp_path, CASE2.replace("k_r = 12.0", "k_r = -1.0"))
+    proc = subprocess.run([sys.executable, "-m", "companion", "simulate", "--config", str(path),
+                           "--json"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert "gains.k_r" in proc.stderr and "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
