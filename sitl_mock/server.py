@@ -1,0 +1,250 @@
+"""The asyncio edge: two UDP links as PX4 SITL opens them, and the real-time (or N x) clock.
+
+Only this module touches sockets and the wall clock.  Simulated time is
+``(loop.time() - start) * speed``; every tick the autopilot and the target are advanced to it and
+their datagrams are sent.
+
+Lockstep (``--lockstep``): the wall clock is not used at all; simulated time advances only when
+the onboard client sends SYSTEM_TIME with a later ``time_boot_ms`` ("advance to this time"), so
+the client owns the clock, as a simulator does in PX4's lockstep.  Messages are handled at the
+simulated time at which they arrive, in order, so a client that sends the same sequence gets the
+same flight (and the same ground-truth file) every time.
+
+A datagram is handed to the autopilot at once (after advancing it to "now"), and its replies
+(COMMAND_ACK, PING, PARAM_VALUE...) leave in the same callback.
+
+Destinations of a link (:class:`Peers`): the configured remote address from the start (the mock
+speaks first, as PX4 does, so a client that only listens -- MAVSDK's ``udpin://`` -- finds it),
+plus every address that has sent a *good* MAVLink 2 frame to that link.  Garbage never adds or
+redirects a destination.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import errno
+import json
+import logging
+import signal
+import socket
+import sys
+from dataclasses import dataclass
+from typing import IO, Any
+
+import numpy as np
+
+from sitl_mock.autopilot import GCS, ONBOARD, Autopilot
+from sitl_mock.config import MockConfig
+from sitl_mock.target import TargetSystem
+from sitl_mock.truth import TruthWriter
+
+log = logging.getLogger("sitl_mock")
+LINK_NAMES = ("onboard", "gcs")
+
+
+class MockError(Exception):
+    """A start-up problem the user can fix (busy port, bad address); printed as one line."""
+
+
+Address = tuple[str, int]
+
+
+class Peers:
+    """Where a link sends: the configured remote plus senders of good frames (at most ``cap``)."""
+
+    def __init__(self, default: Address | None, cap: int = 8) -> None:
+        self.default = default
+        self.cap = cap
+        self.learned: list[Address] = []
+
+    def note_valid(self, addr: Address) -> None:
+        addr = (addr[0], addr[1])
+        if addr == self.default or addr in self.learned:
+            return
+        self.learned.append(addr)
+        if len(self.learned) > self.cap:
+            self.learned.pop(0)
+
+    def destinations(self) -> list[Address]:
+        return ([self.default] if self.default else []) + self.learned
+
+
+@dataclass(frozen=True, slots=True)
+class RunOptions:
+    speed: float = 1.0  # simulated seconds per wall-clock second
+    duration_s: float = 0.0  # stop after this much simulated time (0 = run until signalled)
+    truth_path: str | None = None
+    status_interval_s: float = 10.0  # wall seconds between status lines (0 = none)
+    tick_s: float = 0.002  # wall seconds between loop iterations
+    lockstep: bool = False  # time advances only on the client's SYSTEM_TIME
+
+
+class _Protocol(asyncio.DatagramProtocol):
+    def __init__(self, server: MockServer, link: int) -> None:
+        self.server = server
+        self.link = link
+
+    def datagram_received(self, data: bytes, addr: Any) -> None:
+        self.server.on_datagram(self.link, data, addr)
+
+    def error_received(self, exc: Exception) -> None:  # ICMP unreachable etc.: not fatal
+        self.server.send_errors += 1
+
+
+class MockServer:
+    """Owns the transports, the autopilot, the target and the clock of one mock process."""
+
+    def __init__(self, cfg: MockConfig, opts: RunOptions) -> None:
+        self.cfg = cfg
+        self.opts = opts
+        self.ap = Autopilot(cfg)
+        self.target = TargetSystem(cfg.target, cfg.home, np.random.default_rng(cfg.target.seed))
+        link = cfg.link
+        self.peers = [Peers((link.onboard_remote_address, link.onboard_remote_port)),
+                      Peers((link.gcs_remote_address, link.gcs_remote_port))]
+        self.transports: list[asyncio.DatagramTransport] = []
+        self.bound: list[Address] = []
+        self.send_errors = 0
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._wall0 = 0.0
+        self._stopping = False
+
+    async def open(self) -> None:
+        """Bind both links; a busy port or bad address is a MockError naming it."""
+        loop = asyncio.get_running_loop()
+        self._loop = loop
+        link = self.cfg.link
+        for peers in self.peers:  # resolve names once, so a learned sender equals the default
+            if peers.default:
+                try:
+                    host = socket.gethostbyname(peers.default[0])
+                except OSError:
+                    raise MockError(f"cannot resolve remote address {peers.default[0]!r}") from None
+                peers.default = (host, peers.default[1])
+        for k, port in ((ONBOARD, link.onboard_local_port), (GCS, link.gcs_local_port)):
+            def factory(k: int = k) -> _Protocol:
+                return _Protocol(self, k)
+
+            try:
+                transport, _ = await loop.create_datagram_endpoint(
+                    factory, local_addr=(link.bind_address, port))
+            except OSError as exc:
+                self.close()
+                what = "is already in use" if exc.errno == errno.EADDRINUSE else (
+                    f"cannot be bound ({exc.strerror or exc})")
+                raise MockError(f"UDP port {port} on {link.bind_address} ({LINK_NAMES[k]} "
+                                f"link) {what}") from None
+            self.transports.append(transport)  # type: ignore[arg-type]
+            self.bound.append(transport.get_extra_info("sockname")[:2])
+        self._wall0 = loop.time()
+
+    def close(self) -> None:
+        for t in self.transports:
+            t.close()
+        self.transports = []
+
+    def sim_now(self) -> float:
+        assert self._loop is not None
+        if self.opts.lockstep:
+            return self.ap.t_s
+        return (self._loop.time() - self._wall0) * self.opts.speed
+
+    def stop(self) -> None:
+        self._stopping = True
+
+    def on_datagram(self, link: int, data: bytes, addr: Any) -> None:
+        self.ap.advance(self.sim_now())
+        if self.ap.receive(link, data) > 0:
+            self.peers[link].note_valid(addr)
+        if self.ap.clock_requests:
+            t_s = max(self.ap.clock_requests)
+            self.ap.clock_requests.clear()
+            if self.opts.lockstep:
+                self.flush()  # replies to what came before the time step
+                self.ap.advance(t_s)
+                self._send_target(self.target.advance(self.ap.t_s))
+        self.flush()
+
+    def flush(self) -> None:
+        if not self.transports:
+            return
+        for link, data in self.ap.data_to_send():
+            for dest in self.peers[link].destinations():
+                self.transports[link].sendto(data, dest)
+
+    def _send_target(self, datagrams: list[bytes]) -> None:
+        if not self.transports:
+            return
+        for data in datagrams:
+            for link in (ONBOARD, GCS):
+                for dest in self.peers[link].destinations():
+                    self.transports[link].sendto(data, dest)
+
+    def status_line(self) -> str:
+        c = self.ap.counters()
+        bad = {k: v for k, v in c.items() if k != "ok" and v}
+        return (f"sitl-mock t={self.ap.t_s:.1f}s mode={self.ap.mode.name} armed={self.ap.armed} "
+                f"z={self.ap.vehicle.plant.p_ned_m[2]:.2f}m rx_ok={c['ok']} bad={bad}")
+
+    async def run(self, truth_fh: IO[str] | None = None) -> dict[str, int]:
+        """Run until stopped or ``duration_s`` of simulated time; return the counters."""
+        assert self._loop is not None
+        truth = TruthWriter(truth_fh, self.cfg, self.cfg.target.enabled) if truth_fh else None
+        next_status = self._loop.time() + self.opts.status_interval_s
+        n_events = 0
+        try:
+            while not self._stopping:
+                t = self.sim_now()
+                if self.opts.duration_s > 0.0:
+                    t = min(t, self.opts.duration_s)
+                self.ap.advance(t)
+                self.flush()
+                self._send_target(self.target.advance(self.ap.t_s))
+                if truth:
+                    truth.write_states(self.ap.truth_to_write())
+                else:
+                    self.ap.truth_to_write()
+                for line in self.ap.events[n_events:]:
+                    log.info(line)
+                n_events = len(self.ap.events)
+                if self.opts.status_interval_s > 0 and self._loop.time() >= next_status:
+                    log.info(self.status_line())
+                    next_status += self.opts.status_interval_s
+                if self.opts.duration_s > 0.0 and self.ap.t_s >= self.opts.duration_s - 1e-6:
+                    break
+                await asyncio.sleep(self.opts.tick_s)
+        finally:
+            counters = self.ap.counters()
+            counters["send_errors"] = self.send_errors
+            if truth:
+                truth.write_states(self.ap.truth_to_write())
+                truth.close(self.ap.t_s, counters)
+            self.close()
+        return counters
+
+
+async def serve(cfg: MockConfig, opts: RunOptions, ready_out: IO[str] = sys.stdout) -> dict:
+    """Open, announce the bound ports on one JSON line, run, return the counters."""
+    server = MockServer(cfg, opts)
+    await server.open()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            loop.add_signal_handler(sig, server.stop)
+        except (NotImplementedError, RuntimeError):
+            pass
+    ready = {
+        "onboard_local": list(server.bound[ONBOARD]), "gcs_local": list(server.bound[GCS]),
+        "onboard_remote": list(server.peers[ONBOARD].default or ()),
+        "gcs_remote": list(server.peers[GCS].default or ()), "speed": opts.speed,
+        "target_system_id": cfg.target.system_id if cfg.target.enabled else None,
+    }
+    print("sitl-mock ready " + json.dumps(ready), file=ready_out, flush=True)
+    truth_fh = open(opts.truth_path, "w", encoding="utf-8") if opts.truth_path else None
+    try:
+        counters = await server.run(truth_fh)
+    finally:
+        if truth_fh:
+            truth_fh.close()
+    log.info(server.status_line())
+    return counters
