@@ -1,0 +1,1 @@
+"""The I/O edge: asyncio UDP endpoints that shuttle datagrams to the sans-I/O session."""
