@@ -30,6 +30,8 @@ def _add_simulate(sub: Any) -> None:
     p.add_argument("--ref-noise", type=float, default=0.0, help="report noise std, m")
     p.add_argument("--ref-latency", type=float, default=0.0, help="report latency, s")
     p.add_argument("--ref-drop", type=float, default=0.0, help="probability a report is lost")
+    p.add_argument("--ref-gap", type=float, nargs=2, metavar=("START", "DURATION"),
+                   help="no reports from START for DURATION seconds (a dropout)")
     p.add_argument("--seed", type=int, default=0, help="seed of disturbance and report noise")
     p.add_argument("--out", type=Path, help="write the paper's figures (PNG) and CSV here")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
@@ -83,7 +85,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from companion.sim.runner import run
 
     cfg = _apply_overrides(load_config(args.config), args)
-    reports = ReportSettings(args.ref_rate, args.ref_noise, args.ref_latency, args.ref_drop)
+    reports = ReportSettings(args.ref_rate, args.ref_noise, args.ref_latency, args.ref_drop,
+                             tuple(args.ref_gap) if args.ref_gap else None)
     duration = cfg.simulation.duration_s if args.duration is None else args.duration
     if not duration > 0:
         raise ConfigError(f"--duration must be > 0, got {duration}")

@@ -107,6 +107,22 @@ class ReferenceConfig:
 
 
 @dataclass(frozen=True, slots=True)
+class ConditioningConfig:
+    """Reference conditioning between position reports and the controller (core/conditioning)."""
+
+    kind: str = _spec(choices=("none", "kalman"))  # none: raw samples held (the paper's observer)
+    velocity_source: str = _spec(choices=("observer", "conditioner"))  # p_d_dot from (20) or KF
+    model_order: int = _spec(choices=(2, 3, 4, 5))  # Kalman states per axis: 2 CV ... 5 const. snap
+    noise_m: float = _spec(positive=True)  # report noise std assumed by the Kalman filter, m
+    process_psd: float = _spec(positive=True)  # PSD of the white highest derivative, SI
+    smoother_hz: float = _spec(positive=True)  # natural frequency of the smoother, Hz
+    max_accel_m_s2: float = _spec(positive=True)  # smoother acceleration bound, m/s^2
+    max_error_m: float = _spec(positive=True)  # position error the smoother closes at once, m
+    timeout_s: float = _spec(positive=True)  # reports older than this: hold the reference, s
+    hold_decay_s: float = _spec(positive=True)  # velocity decay time constant in a gap, s
+
+
+@dataclass(frozen=True, slots=True)
 class SimulationConfig:
     """In-process simulation: control rate, horizon, initial conditions."""
 
@@ -127,6 +143,24 @@ class PlantConfig:
     disturbance_tau_s: Vec3 = _spec(length=3, positive=True)
     disturbance_gain_m_s2: Vec3 = _spec(length=3, nonneg=True)
     noise_sample_s: float = _spec(positive=True)
+    # the vehicle's rate loop, as the mock models it: first-order lag on the commanded body
+    # rates, s (0 = ideal, the paper); with the limits of [limits] applied to the command
+    rate_tau_s: float = _spec(nonneg=True)
+
+
+@dataclass(frozen=True, slots=True)
+class FlightConfig:
+    """What ``companion run`` needs beyond the controller: the target, the mission, timeouts."""
+
+    target_sysid: int = _spec()  # MAVLink system id of the moving target's reports
+    reference_offset_ned_m: Vec3 = _spec(length=3)  # reference = target position + this, m
+    takeoff_altitude_m: float = _spec(positive=True)  # climb to this height above home first, m
+    approach_speed_m_s: float = _spec(positive=True)  # speed of the reference when approaching, m/s
+    dt_min_s: float = _spec(positive=True)  # clamp of dt from autopilot timestamps, s
+    dt_max_s: float = _spec(positive=True)
+    connect_timeout_s: float = _spec(positive=True)  # no autopilot heartbeat within this: error
+    entry_stream_s: float = _spec(positive=True)  # setpoints streamed before DO_SET_MODE OFFBOARD
+    land_timeout_s: float = _spec(positive=True)  # wait this long for the disarm after LAND
 
 
 @dataclass(frozen=True, slots=True)
@@ -140,15 +174,18 @@ class Config:
     trigger: TriggerConfig
     limits: LimitsConfig
     reference: ReferenceConfig
+    conditioning: ConditioningConfig
     simulation: SimulationConfig
     plant: PlantConfig
+    flight: FlightConfig
     source: str = "<memory>"
 
 
 _SECTION_TYPES = {
     "vehicle": VehicleModel, "observer": ObserverConfig, "gains": GainsConfig,
     "fuzzy": FuzzyConfig, "trigger": TriggerConfig, "limits": LimitsConfig,
-    "reference": ReferenceConfig, "simulation": SimulationConfig, "plant": PlantConfig,
+    "reference": ReferenceConfig, "conditioning": ConditioningConfig,
+    "simulation": SimulationConfig, "plant": PlantConfig, "flight": FlightConfig,
 }
 
 
@@ -158,6 +195,12 @@ def _convert(value: Any, f: Any, where: str) -> Any:
     if tname == "bool":
         if not isinstance(value, bool):
             raise ConfigError(f"{where}: expected true or false, got {value!r}")
+        return value
+    if tname == "int":
+        if not isinstance(value, int) or isinstance(value, bool):
+            raise ConfigError(f"{where}: expected an integer, got {value!r}")
+        if meta["choices"] and value not in meta["choices"]:
+            raise ConfigError(f"{where}: must be one of {meta['choices']}; got {value!r}")
         return value
     if tname == "str":
         if not isinstance(value, str):
@@ -244,6 +287,10 @@ def _check_cross(cfg: Config) -> None:
             f"{src}: 'trigger.max_silence_s' = {cfg.trigger.max_silence_s} s must be below PX4's "
             "COM_OF_LOSS_T (1 s) or the autopilot leaves OFFBOARD"
         )
+    if cfg.flight.dt_min_s >= cfg.flight.dt_max_s:
+        raise ConfigError(f"{src}: 'flight.dt_min_s' must be below 'flight.dt_max_s'")
+    if not 0 < cfg.flight.target_sysid < 256:
+        raise ConfigError(f"{src}: 'flight.target_sysid' must be a MAVLink system id 1..255")
     if cfg.reference.z_sign not in (1.0, -1.0):
         raise ConfigError(f"{src}: 'reference.z_sign' must be 1 or -1, got {cfg.reference.z_sign}")
 

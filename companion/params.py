@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from companion.config import Config
+from companion.core.conditioning import ConditionerParams
 from companion.core.controller import ControllerParams
 from companion.core.trigger import TriggerParams
 
@@ -39,4 +40,16 @@ def controller_params(cfg: Config) -> ControllerParams:
         rate_max_rad_s=cfg.limits.rate_max_rad_s,
         pi1_0_m=cfg.observer.pi1_0_m,
         pi2_0_m=cfg.observer.pi2_0_m,
+    )
+
+
+def conditioner_params(cfg: Config) -> ConditionerParams | None:
+    """The reference conditioner's parameters, or None when reports go to the controller raw."""
+    c = cfg.conditioning
+    if c.kind == "none":
+        return None
+    return ConditionerParams(
+        order=c.model_order, noise_m=c.noise_m, process_psd=c.process_psd,
+        smoother_hz=c.smoother_hz, max_accel_m_s2=c.max_accel_m_s2, max_error_m=c.max_error_m,
+        timeout_s=c.timeout_s, hold_decay_s=c.hold_decay_s,
     )

@@ -69,7 +69,9 @@ class Measurement(NamedTuple):
     p_ned_m: Vec3
     v_ned_m_s: Vec3
     r_body_to_ned: Mat3  # row-major R
-    p_ref_ned_m: Vec3  # reference sample p_d (the target's reported position + offset)
+    p_ref_ned_m: Vec3  # reference p_d (the target's reported or conditioned position + offset)
+    # p_d_dot from the reference conditioner; None: estimated by the high-gain observer (20)
+    v_ref_ned_m_s: Vec3 | None = None
 
 
 class ControllerState(NamedTuple):
@@ -118,7 +120,8 @@ def init_state(p: ControllerParams, m: Measurement, t_s: float) -> ControllerSta
     inv_eps = 1.0 / p.epsilon_s
     pos, vel, ref = m.p_ned_m, m.v_ned_m_s, m.p_ref_ned_m
     e_p = tuple(pos[i] - ref[i] for i in range(3))
-    alpha = tuple(-p.k1[i] * e_p[i] + p.pi2_0_m[i] * inv_eps for i in range(3))
+    vd = m.v_ref_ned_m_s if m.v_ref_ned_m_s is not None else tuple(x * inv_eps for x in p.pi2_0_m)
+    alpha = tuple(-p.k1[i] * e_p[i] + vd[i] for i in range(3))
     e_v = tuple(vel[i] - alpha[i] for i in range(3))
     eta = tuple(-p.k_eta[i] * e_v[i] for i in range(3))
     ge3 = (0.0, 0.0, p.g_m_s2)
@@ -155,10 +158,13 @@ def step(
         )
         theta = adapt(theta, s.varpi_held, s.e_v_held, p.gamma, p.sigma, p.law_sign, dt_s)
 
-    # 2. high-gain observer (20)
+    # 2. high-gain observer (20), unless the conditioner supplies the velocity
     ref = m.p_ref_ned_m
     p1, p2 = s.obs
-    if dt_s > 0.0:
+    v_ref = m.v_ref_ned_m_s
+    if v_ref is not None:
+        vdx, vdy, vdz = v_ref
+    elif dt_s > 0.0:
         a11, a12, a21, a22, b1, b2 = discrete_matrices(p.epsilon_s, p.lambda1, dt_s)
         p1, p2 = (
             (a11 * p1[0] + a12 * p2[0] + b1 * ref[0], a11 * p1[1] + a12 * p2[1] + b1 * ref[1],
@@ -166,8 +172,9 @@ def step(
             (a21 * p1[0] + a22 * p2[0] + b2 * ref[0], a21 * p1[1] + a22 * p2[1] + b2 * ref[1],
              a21 * p1[2] + a22 * p2[2] + b2 * ref[2]),
         )
-    inv_eps = 1.0 / p.epsilon_s
-    vdx, vdy, vdz = p2[0] * inv_eps, p2[1] * inv_eps, p2[2] * inv_eps
+    if v_ref is None:
+        inv_eps = 1.0 / p.epsilon_s
+        vdx, vdy, vdz = p2[0] * inv_eps, p2[1] * inv_eps, p2[2] * inv_eps
 
     # 3. e_p (14), alpha_bar (19), filter (17)
     pos = m.p_ned_m

@@ -23,16 +23,17 @@ def paper_reference(cfg: ReferenceConfig, t_s: float) -> Vec3:
 class ReportSettings:
     """How the reference reaches the controller.
 
-    rate_hz = 0 gives the ideal, continuous reference of the paper (sampled every control step).
-    Otherwise reports are taken at ``rate_hz``, with Gaussian noise of ``noise_m`` (std, per
-    axis), arrive ``latency_s`` later, and each is lost with probability ``drop``; the
-    controller holds the newest report that has arrived (sample-and-hold).
+    rate_hz = 0 gives the ideal, continuous reference of the paper (a report every control
+    step).  Otherwise reports are taken at ``rate_hz``, with Gaussian noise of ``noise_m`` (std,
+    per axis), arrive ``latency_s`` later, and each is lost with probability ``drop``; no report
+    is taken during ``gap_s = (start, duration)`` (a dropout).
     """
 
     rate_hz: float = 0.0
     noise_m: float = 0.0
     latency_s: float = 0.0
     drop: float = 0.0
+    gap_s: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         for name in ("rate_hz", "noise_m", "latency_s"):
@@ -41,10 +42,12 @@ class ReportSettings:
                 raise ValueError(f"--ref-{name.split('_')[0]}: must be >= 0, got {v}")
         if not 0.0 <= self.drop < 1.0:
             raise ValueError(f"--ref-drop: must be in [0, 1), got {self.drop}")
+        if self.gap_s is not None and not (self.gap_s[0] >= 0.0 and self.gap_s[1] > 0.0):
+            raise ValueError(f"--ref-gap: needs START >= 0 and DURATION > 0, got {self.gap_s}")
 
 
 class ReportStream:
-    """Sample-and-hold delivery of reference reports; randomness from an injected generator."""
+    """Position reports as a link delivers them; randomness from an injected generator."""
 
     def __init__(self, cfg: ReferenceConfig, settings: ReportSettings, rng: np.random.Generator):
         self._cfg = cfg
@@ -52,7 +55,7 @@ class ReportStream:
         self._rng = rng
         self._next_k = 0
         self._pending: list[tuple[float, float, Vec3]] = []  # (arrival, sample time, position)
-        self._held: tuple[float, Vec3] | None = None
+        self._first = True
 
     def _sample(self, t_s: float) -> Vec3:
         p = paper_reference(self._cfg, t_s)
@@ -61,22 +64,25 @@ class ReportStream:
             return (p[0] + float(n[0]), p[1] + float(n[1]), p[2] + float(n[2]))
         return p
 
-    def at(self, t_s: float) -> tuple[float, Vec3]:
-        """(sample time, position) of the newest report that has arrived by ``t_s``."""
+    def arrivals(self, t_s: float, dt_s: float) -> list[tuple[float, Vec3]]:
+        """Reports (sample time, position) that arrive in (t_s - dt_s, t_s], oldest first.
+
+        The first report of a run is always delivered at t = 0, so a run starts with one.
+        """
         s = self._s
-        if s.rate_hz <= 0.0:
-            return t_s, self._sample(t_s)
-        period = 1.0 / s.rate_hz
-        while self._next_k * period <= t_s + 1e-12:
+        period = dt_s if s.rate_hz <= 0.0 else 1.0 / s.rate_hz
+        while self._next_k * period <= t_s + 1e-9:
             ts = self._next_k * period
             self._next_k += 1
-            lost = s.drop > 0.0 and self._rng.random() < s.drop
-            if not lost or self._held is None and not self._pending:
+            in_gap = s.gap_s is not None and s.gap_s[0] <= ts < s.gap_s[0] + s.gap_s[1]
+            lost = in_gap or (s.drop > 0.0 and self._rng.random() < s.drop)
+            if self._first:
+                self._pending.append((0.0, ts, self._sample(ts)))
+                self._first = False
+            elif not lost:
                 self._pending.append((ts + s.latency_s, ts, self._sample(ts)))
-        while self._pending and self._pending[0][0] <= t_s + 1e-12:
+        out = []
+        while self._pending and self._pending[0][0] <= t_s + 1e-9:
             _, ts, pos = self._pending.pop(0)
-            self._held = (ts, pos)
-        if self._held is None:  # nothing arrived yet (latency): start from the first report
-            _, ts, pos = self._pending[0]
-            return ts, pos
-        return self._held
+            out.append((ts, pos))
+        return out

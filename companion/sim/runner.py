@@ -15,9 +15,10 @@ from typing import Callable
 import numpy as np
 
 from companion.config import Config
+from companion.core.conditioning import add_report, initial_conditioner, reference_at
 from companion.core.controller import Measurement, init_state, step
 from companion.core.fuzzy import theta_norm
-from companion.params import controller_params
+from companion.params import conditioner_params, controller_params
 from companion.sim.reference import ReportSettings, ReportStream, paper_reference
 from sitl_mock import dynamics
 
@@ -80,8 +81,14 @@ def run(
         noise_sample_s=pc.noise_sample_s,
     )
     cp = controller_params(cfg)
+    kp = conditioner_params(cfg)
+    use_kf_velocity = kp is not None and cfg.conditioning.velocity_source == "conditioner"
+    cond = initial_conditioner()
+    held_ref: tuple[float, float, float] | None = None
     x = dynamics.initial_state(sim.p0_ned_m, sim.v0_ned_m_s)
     m_o, m_true = cp.m_o_kg, pc.mass_kg
+    rate_tau = pc.rate_tau_s
+    om: tuple[float, ...] = (0.0, 0.0, 0.0)
 
     cols = {k: np.full((n, 3), np.nan) for k in (
         "p", "pd", "pref", "vdh", "ep", "om", "omh", "dh", "dt")}
@@ -94,8 +101,18 @@ def run(
     last = 0
     for k in range(n):
         t = k * dt
-        _, p_ref = stream.at(t)
-        meas = Measurement(x.p_ned_m, x.v_ned_m_s, x.r_body_to_ned, p_ref)
+        v_ref = None
+        if kp is None:  # the paper's way: the newest raw sample, held
+            for _, pos in stream.arrivals(t, dt):
+                held_ref = pos
+            p_ref = held_ref
+        else:
+            for ts, pos in stream.arrivals(t, dt):
+                cond = add_report(kp, cond, ts, pos)
+            cond, p_ref, v_cond = reference_at(kp, cond, t)
+            if use_kf_velocity:
+                v_ref = v_cond
+        meas = Measurement(x.p_ned_m, x.v_ned_m_s, x.r_body_to_ned, p_ref, v_ref)
         if state is None:
             state = init_state(cp, meas, t)
             state, out = step(cp, state, meas, 0.0)
@@ -136,7 +153,12 @@ def run(
             diverged = True
             break
         if k + 1 < n:
-            x = dynamics.step(plant_p, x, out.thrust_n, out.omega_frd_rad_s, dt, rng_plant)
+            if rate_tau > 0.0:  # the vehicle's rate loop: first-order lag towards the command
+                c = 1.0 - math.exp(-dt / rate_tau)
+                om = tuple(om[i] + c * (out.omega_frd_rad_s[i] - om[i]) for i in range(3))
+            else:
+                om = out.omega_frd_rad_s
+            x = dynamics.step(plant_p, x, out.thrust_n, om, dt, rng_plant)
         if progress is not None and k % 1000 == 0:
             progress(t)
     wall = time.perf_counter() - wall0
