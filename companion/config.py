@@ -37,6 +37,11 @@ class VehicleModel:
     nominal_mass_kg: float = _spec(positive=True)  # m_o
     gravity_m_s2: float = _spec(positive=True)  # g
     # Normalized-thrust model for MAVLink: thrust_norm = T / thrust_max_n (0 = not flying MAVLink).
+    # The autopilot's rate loop as a first-order lag the companion compensates with a lead on
+    # the rates it sends, s (0 = none: the paper applies rates instantly); and the cutoff of the
+    # derivative that lead uses, Hz.
+    rate_loop_tau_s: float = _spec(nonneg=True)
+    rate_lead_filter_hz: float = _spec(positive=True)
     thrust_max_n: float = _spec(nonneg=True, required=False, default=0.0)
 
 

@@ -38,6 +38,8 @@ def controller_params(cfg: Config) -> ControllerParams:
         thrust_hold=tr.thrust == "hold",
         thrust_max_n=cfg.limits.thrust_max_n,
         rate_max_rad_s=cfg.limits.rate_max_rad_s,
+        rate_lead_s=cfg.vehicle.rate_loop_tau_s,
+        rate_lead_filter_hz=cfg.vehicle.rate_lead_filter_hz,
         pi1_0_m=cfg.observer.pi1_0_m,
         pi2_0_m=cfg.observer.pi2_0_m,
     )

@@ -59,6 +59,12 @@ class ControllerParams:
     thrust_hold: bool  # True: T held between transmissions (one MAVLink message)
     thrust_max_n: float  # 0 = no saturation
     rate_max_rad_s: float  # 0 = no saturation
+    # Lead on the transmitted rates for the autopilot's own rate loop (a first-order lag of time
+    # constant tau reaches Omega + tau Omega_dot as Omega, to first order): transmit
+    # Omega_hat + rate_lead_s * d/dt Omega_hat, the derivative low-passed at rate_lead_filter_hz.
+    # 0 = off (the paper: rates applied instantly).
+    rate_lead_s: float = 0.0
+    rate_lead_filter_hz: float = 8.0
     pi1_0_m: Vec3 = (0.0, 0.0, 0.0)
     pi2_0_m: Vec3 = (0.0, 0.0, 0.0)
 
@@ -89,6 +95,8 @@ class ControllerState(NamedTuple):
     omega_held_rad_s: Vec3  # last transmitted Omega
     thrust_held_n: float  # last transmitted T
     t_last_tx_s: float | None
+    omega_hat_prev_rad_s: Vec3 = (0.0, 0.0, 0.0)  # for the lead's derivative
+    omega_hat_rate_rad_s2: Vec3 = (0.0, 0.0, 0.0)  # low-passed d/dt Omega_hat
 
 
 class StepOutput(NamedTuple):
@@ -276,8 +284,23 @@ def step(
     cause = decide(tp, t_s, s.t_last_tx_s, value, thrust_err)
     finite = math.isfinite(thrust) and math.isfinite(omx) and math.isfinite(omy) \
         and math.isfinite(omz)
+    om_rate = s.omega_hat_rate_rad_s2
+    if p.rate_lead_s > 0.0:
+        if s.t_last_tx_s is None:
+            om_rate = (0.0, 0.0, 0.0)
+        elif dt_s > 0.0:
+            c = 1.0 - math.exp(-2.0 * math.pi * p.rate_lead_filter_hz * dt_s)
+            op = s.omega_hat_prev_rad_s
+            om_rate = (om_rate[0] + c * ((omx - op[0]) / dt_s - om_rate[0]),
+                       om_rate[1] + c * ((omy - op[1]) / dt_s - om_rate[1]),
+                       om_rate[2] + c * ((omz - op[2]) / dt_s - om_rate[2]))
     if cause and finite:
-        omega_held = (omx, omy, omz)
+        if p.rate_lead_s > 0.0:
+            k = p.rate_lead_s
+            omega_held = (_clamp(omx + k * om_rate[0], lim), _clamp(omy + k * om_rate[1], lim),
+                          _clamp(omz + k * om_rate[2], lim))
+        else:
+            omega_held = (omx, omy, omz)
         thrust_held = thrust
         t_last = t_s
     else:  # a non-finite command is never transmitted: hold the last one
@@ -297,7 +320,7 @@ def step(
     e_v = (evx, evy, evz)
     new_state = ControllerState(
         t_s, ObserverState(p1, p2), al, fd, eta, theta, varpi, e_v, eta_goal,
-        omega_held, thrust_held, t_last,
+        omega_held, thrust_held, t_last, (omx, omy, omz), om_rate,
     )
     out = StepOutput(
         bool(cause), cause, thrust_applied, omega_held, thrust, (omx, omy, omz), value,

@@ -33,8 +33,7 @@ def test_conditioned_reports_keep_tracking_and_the_savings(seed):
     s = _flight(seed)
     assert not s["diverged"]
     assert s["rmse_ep_m"] <= 0.03
-    # measured 10.8-13.5 setpoints/s over seeds 0-4 (issue 5 asks <= 10: not reached, see note)
-    assert s["setpoints_per_s"] <= 15
+    assert s["setpoints_per_s"] <= 10
     assert s["setpoints_per_s"] < 0.05 * _flight(0, "none")["setpoints_per_s"]
 
 
