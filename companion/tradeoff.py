@@ -114,6 +114,21 @@ def sweep(specs: list[RunSpec], executor: Executor | None = None, workers: int |
         return list(pool.map(run_point, specs))
 
 
+def sweep_dask(specs: list[RunSpec], address: Any) -> list[dict[str, Any]]:
+    """The same sweep on a Dask distributed scheduler: each simulation one task.
+
+    ``address`` is a scheduler address ("tcp://host:8786") or a ``distributed`` cluster object
+    (e.g. a ``LocalCluster``).  Results come back in the order of ``specs``.
+    """
+    try:
+        from distributed import Client
+    except ImportError:  # pragma: no cover - depends on the installation
+        raise ConfigError("--dask needs the 'distributed' package: pip install 'companion[dask]'")
+    with Client(address) as client:
+        futures = client.map(run_point, specs, pure=False)
+        return list(client.gather(futures))
+
+
 def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """Mean over seeds of each grid point."""
     groups: dict[tuple, list[dict[str, Any]]] = {}
