@@ -169,22 +169,31 @@ def write_outputs(rows: list[dict[str, Any]], points: list[dict[str, Any]], out:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig, ax = plt.subplots(figsize=(7.5, 4.8))
     ev = [p for p in points if p["label"] == "event" and not math.isnan(p["rmse_ep_m"])]
     ax.scatter([p["setpoints_per_s"] for p in ev], [p["rmse_ep_m"] for p in ev], s=18,
                label="event-triggered (grid)")
     for p in ev:
-        if all(p.get(k) == v for k, v in paper.items()):
-            ax.scatter([p["setpoints_per_s"]], [p["rmse_ep_m"]], s=120, facecolors="none",
-                       edgecolors="red", label="paper's parameters")
+        short = {"thrust_deviation_n": "dT", "theta_scale": "th", "max_silence_s": "ka",
+                 "conditioning": "c"}
+        tag = " ".join(f"{short.get(k, k)}={p[k]}" for k in sorted(p) if k in GRID_KEYS and k
+                       not in ("ref_rate", "ref_noise"))
+        ax.annotate(tag, (p["setpoints_per_s"], p["rmse_ep_m"]), textcoords="offset points",
+                    xytext=(3, -9), fontsize=6, color="C0")
+    marked = [p for p in ev if paper and all(p.get(k) == v for k, v in paper.items())]
+    if marked:
+        ax.scatter([p["setpoints_per_s"] for p in marked], [p["rmse_ep_m"] for p in marked],
+                   s=120, facecolors="none", edgecolors="red", label="paper's y, theta")
     for p in points:
         if p["label"].startswith("periodic") and not math.isnan(p["rmse_ep_m"]):
-            ax.scatter([p["setpoints_per_s"]], [p["rmse_ep_m"]], marker="s", s=40)
-            ax.annotate(p["label"].replace("_", " ") + " Hz", (p["setpoints_per_s"], p["rmse_ep_m"]),
-                        textcoords="offset points", xytext=(5, 5), fontsize=8)
+            ax.scatter([p["setpoints_per_s"]], [p["rmse_ep_m"]], marker="s", s=40, color="k")
+            ax.annotate(p["label"].replace("periodic_", "periodic ") + " Hz",
+                        (p["setpoints_per_s"], p["rmse_ep_m"]), textcoords="offset points",
+                        xytext=(5, 4), fontsize=8)
     ax.set_xscale("log")
+    ax.set_yscale("log")
     ax.set_xlabel("setpoints per second (t >= settle)")
-    ax.set_ylabel("tracking RMSE of ||e_p|| (m)")
+    ax.set_ylabel("tracking RMSE of ||e_p|| (m), mean over seeds")
     ax.set_title(title, fontsize=9)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
