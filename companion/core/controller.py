@@ -25,7 +25,9 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from companion.core.fuzzy import adapt, fuzzy_basis
+from companion.core.fuzzy import (
+    VECTOR_RULES, adapt, adapt_np, fuzzy_basis, fuzzy_basis_np, theta_dot_varpi_np,
+)
 from companion.core.observer import ObserverState, discrete_matrices
 from companion.core.trigger import TriggerParams, decide
 
@@ -164,7 +166,10 @@ def step(
             goal[1] + (eta[1] - goal[1]) * math.exp(-k_eta[1] / m_o * dt_s),
             goal[2] + (eta[2] - goal[2]) * math.exp(-k_eta[2] / m_o * dt_s),
         )
-        theta = adapt(theta, s.varpi_held, s.e_v_held, p.gamma, p.sigma, p.law_sign, dt_s)
+        if len(p.centers) > VECTOR_RULES:
+            theta = adapt_np(theta, s.varpi_held, s.e_v_held, p.gamma, p.sigma, p.law_sign, dt_s)
+        else:
+            theta = adapt(theta, s.varpi_held, s.e_v_held, p.gamma, p.sigma, p.law_sign, dt_s)
 
     # 2. high-gain observer (20), unless the conditioner supplies the velocity
     ref = m.p_ref_ned_m
@@ -201,14 +206,19 @@ def step(
     # 4. e_v (15), fuzzy basis (12), D_hat (28), f_bar_d (33)
     vel = m.v_ned_m_s
     evx, evy, evz = vel[0] - al[0], vel[1] - al[1], vel[2] - al[2]
-    varpi = fuzzy_basis((epx, epy, epz, evx, evy, evz, 0.0, 0.0, g), p.centers, p.inv_width_sq)
-    tvx = tvy = tvz = 0.0
-    j = 0
-    for wk in varpi:
-        tvx += theta[j] * wk
-        tvy += theta[j + 1] * wk
-        tvz += theta[j + 2] * wk
-        j += 3
+    z = (epx, epy, epz, evx, evy, evz, 0.0, 0.0, g)
+    if len(p.centers) > VECTOR_RULES:  # numpy pays off beyond a few dozen rules
+        varpi = fuzzy_basis_np(z, p.centers, p.inv_width_sq)
+        tvx, tvy, tvz = theta_dot_varpi_np(theta, varpi)
+    else:
+        varpi = fuzzy_basis(z, p.centers, p.inv_width_sq)
+        tvx = tvy = tvz = 0.0
+        j = 0
+        for wk in varpi:
+            tvx += theta[j] * wk
+            tvy += theta[j + 1] * wk
+            tvz += theta[j + 2] * wk
+            j += 3
     ke = p.k_eta
     dhx, dhy, dhz = eta[0] + ke[0] * evx, eta[1] + ke[1] * evy, eta[2] + ke[2] * evz
     k2 = p.k2

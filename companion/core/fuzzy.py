@@ -17,7 +17,13 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
+import numpy as np
+
 Vec3 = tuple[float, float, float]
+
+# Above this many rules the step uses the numpy versions below: per-call overhead is then
+# smaller than the per-rule cost of scalar Python, and the cost stays flat as rules grow.
+VECTOR_RULES = 40
 
 
 def fuzzy_basis(z: Sequence[float], centers: Sequence[float], inv_width_sq: float) -> tuple[float, ...]:
@@ -76,4 +82,32 @@ def adapt(
 
 def theta_norm(theta: Sequence[float]) -> float:
     """Frobenius norm of Theta_hat (Figs 6 and 13)."""
+    if isinstance(theta, np.ndarray):
+        return float(np.sqrt(theta @ theta))
     return math.sqrt(sum(x * x for x in theta))
+
+
+def fuzzy_basis_np(z: Sequence[float], centers: Sequence[float], inv_width_sq: float) -> np.ndarray:
+    """``fuzzy_basis`` for many rules, as a numpy vector (same numbers)."""
+    c = np.asarray(centers)
+    e = (2.0 * sum(z) * inv_width_sq) * c - (len(z) * inv_width_sq) * c * c
+    w = np.exp(e - e.max())
+    return w / w.sum()
+
+
+def theta_dot_varpi_np(theta: Sequence[float], varpi: np.ndarray) -> Vec3:
+    """``theta_dot_varpi`` for many rules (Theta_hat flat, l x 3)."""
+    tv = varpi @ np.asarray(theta).reshape(-1, 3)
+    return (float(tv[0]), float(tv[1]), float(tv[2]))
+
+
+def adapt_np(
+    theta: Sequence[float], varpi: Sequence[float], e_v: Vec3, gamma: float, sigma: float,
+    sign: float, dt_s: float,
+) -> np.ndarray:
+    """``adapt`` for many rules; returns Theta_hat flat as a new (never mutated) array."""
+    if dt_s <= 0.0:
+        return np.asarray(theta, dtype=float)
+    decay = math.exp(-gamma * sigma * dt_s)
+    gain = sign * (1.0 - decay) / sigma
+    return np.asarray(theta) * decay + gain * np.outer(np.asarray(varpi), e_v).ravel()

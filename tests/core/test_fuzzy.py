@@ -52,3 +52,19 @@ def test_adaptive_law_exact_solution_and_signs():
     # sigma leakage: with e_v = 0 the weights decay as exp(-gamma sigma t)
     d = adapt(up, varpi, (0.0, 0.0, 0.0), 5.0, 0.2, +1.0, 1.0)
     np.testing.assert_allclose(d, [x * math.exp(-1.0) for x in up], rtol=1e-12)
+
+
+@given(st.integers(1, 200), st.tuples(*(st.floats(-3, 3, allow_nan=False),) * 6),
+       st.tuples(*(st.floats(-1, 1, allow_nan=False),) * 3))
+def test_numpy_path_for_many_rules_gives_the_same_numbers(n, small, e_v):
+    from companion.core.fuzzy import adapt_np, fuzzy_basis_np, theta_dot_varpi_np
+
+    centers = tuple(-2.0 + 4.0 * k / max(n - 1, 1) for k in range(n))
+    z = small + (0.0, 0.0, 9.81)
+    w = fuzzy_basis(z, centers, 0.5)
+    np.testing.assert_allclose(fuzzy_basis_np(z, centers, 0.5), w, rtol=1e-12, atol=1e-300)
+    theta = tuple(np.linspace(-1, 1, 3 * n))
+    np.testing.assert_allclose(theta_dot_varpi_np(theta, np.array(w)), theta_dot_varpi(theta, w),
+                               rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(adapt_np(theta, w, e_v, 5.0, 0.2, 1.0, 0.001),
+                               adapt(theta, w, e_v, 5.0, 0.2, 1.0, 0.001), rtol=1e-12, atol=1e-15)
