@@ -5,10 +5,13 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 from companion.config import Config, ConfigError, load_config, replace_section
+
+DEFAULT_FLIGHT_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "mock_case2.toml"
 
 
 def _add_simulate(sub: Any) -> None:
@@ -37,6 +40,42 @@ def _add_simulate(sub: Any) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
+def _add_run(sub: Any) -> None:
+    p = sub.add_parser(
+        "run", help="fly a PX4 (or the mock) over MAVLink with the event-triggered controller",
+        description="Connect to a PX4 autopilot, enter OFFBOARD, arm, take off, approach and "
+        "track the target's reports, then AUTO.LAND and wait for the disarm.",
+    )
+    p.add_argument("--target", required=True, metavar="URL",
+                   help="autopilot link: udp:HOST:PORT / udpin:HOST:PORT (listen), udpout:HOST:PORT")
+    p.add_argument("--config", default=str(DEFAULT_FLIGHT_CONFIG),
+                   help="TOML config (default configs/mock_case2.toml; PX4 SITL: configs/px4_sitl.toml)")
+    p.add_argument("--reference", choices=("follow-target", "local-position", "builtin"),
+                   default="follow-target",
+                   help="target reports: FOLLOW_TARGET or LOCAL_POSITION_NED of flight.target_sysid, "
+                   "or the paper's (40) computed on the autopilot clock")
+    p.add_argument("--reference-link", metavar="URL", help="separate UDP link for the target's reports")
+    p.add_argument("--duration", type=float, default=20.0,
+                   help="seconds of tracking (autopilot time) before landing (default 20)")
+    p.add_argument("--log", type=Path, default=Path("flights"), help="directory of the .tlog + .jsonl")
+    p.add_argument("--json", action="store_true", help="print one JSON object at the end")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+
+
+def _add_demo(sub: Any) -> None:
+    p = sub.add_parser(
+        "demo", help="fly the built-in mock PX4 and its target end to end (Case 2)",
+        description="Start sitl-mock with its moving target on free loopback ports and fly it with "
+        "exactly the code of `companion run` (configs/mock_case2.toml), land, summarise.",
+    )
+    p.add_argument("--duration", type=float, default=20.0, help="seconds of tracking (default 20)")
+    p.add_argument("--speed", type=float, default=1.0, help="mock speed factor (default 1)")
+    p.add_argument("--seed", type=int, default=1, help="seed of the mock's disturbance")
+    p.add_argument("--log", type=Path, default=Path("flights"), help="log directory")
+    p.add_argument("--json", action="store_true", help="print one JSON object at the end")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="companion",
@@ -45,6 +84,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = ap.add_subparsers(dest="command", required=True)
     _add_simulate(sub)
+    _add_run(sub)
+    _add_demo(sub)
     return ap
 
 
@@ -116,9 +157,69 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 1 if res.diverged else 0
 
 
+def _print_flight(summary: dict[str, Any], title: str) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=title)
+    table.add_column("figure")
+    table.add_column("value", justify="right")
+    keys = ("reason", "rmse_ep_m", "max_ep_m", "setpoints_sent", "setpoints_per_s", "sent_by_cause",
+            "bytes_sent", "setpoint_bytes", "offboard_failsafes", "landed", "tracking_s",
+            "latency_us", "tlog")
+    for key in keys:
+        value = summary.get(key)
+        if isinstance(value, float):
+            value = f"{value:.6g}"
+        elif isinstance(value, dict):
+            value = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
+                              for k, v in value.items())
+        table.add_row(key, str(value))
+    Console(stderr=False).print(table)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from companion.app import RunError, RunRequest, run_flight
+    from companion.flight import FlightOptions
+
+    cfg = load_config(args.config)
+    req = RunRequest(args.target, cfg, FlightOptions(reference=args.reference,
+                     duration_s=args.duration, settle_s=cfg.simulation.settle_s),
+                     args.log, reference_url=args.reference_link, verbose=not args.quiet)
+    try:
+        summary, ok = run_flight(req)
+    except RunError as exc:
+        print(f"companion run: error: {exc}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        _print_flight(summary, f"companion run: {cfg.source}")
+    return 0 if ok else 1
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from companion.app import RunError
+    from companion.demo import print_link_budget, run_demo
+
+    if not args.duration > 0:
+        raise ConfigError(f"--duration must be > 0, got {args.duration}")
+    try:
+        summary, ok = run_demo(args.duration, args.speed, args.log, not args.quiet, args.seed)
+    except RunError as exc:
+        print(f"companion demo: error: {exc}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        _print_flight(summary, "companion demo: mock PX4, Case 2")
+        print_link_budget(summary)
+    return 0 if ok else 1
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    handlers = {"simulate": cmd_simulate}
+    handlers = {"simulate": cmd_simulate, "run": cmd_run, "demo": cmd_demo}
     try:
         return handlers[args.command](args)
     except (ConfigError, ValueError) as exc:

@@ -1,0 +1,373 @@
+"""The asyncio edge of ``companion run``: UDP link(s) <-> session <-> flight core -> recorder.
+
+Everything is passed in (links, session, core, recorder, stop event), so tests and the demo wire
+their own.  The loop only shuttles: a datagram in -> ``session.receive_datagram`` -> events ->
+``FlightCore.feed`` -> actions -> session -> datagrams out, one datagram at a time so a state
+sample that triggers a setpoint is answered before the next one is read.  The session's timers
+(heartbeat, command retries) run on the event loop's monotonic clock; the control dt comes only
+from the autopilot's timestamps inside the core.  Every input fed to the core is written to the
+sidecar first (``flight_input``), every setpoint it decides too (``flight_setpoint``): see
+companion/flight/inputs.py for the format and ``companion.flight.rerun`` to replay it.
+
+:func:`run_flight` is ``companion run`` as a function (open links, build the parts, fly,
+summarise); ``companion demo`` calls the same function.  Failures the user can cause (bad URL,
+busy port, no autopilot) are :class:`RunError` / ValueError with a one-line message.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import gc
+import signal
+import statistics
+import sys
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from companion.config import Config
+from companion.flight import (
+    CommandAction,
+    FinishedAction,
+    FlightCore,
+    FlightOptions,
+    NoteAction,
+    SetpointAction,
+    StepAction,
+    StopRequest,
+    encode_input,
+    is_flight_input,
+    start_record,
+)
+from companion.io.udp import UdpLink, UdpOpenError, open_udp, parse_udp_url
+from companion.link import events as ev
+from companion.link.session import OffboardSession, SessionConfig
+from companion.link.session_config import DEFAULT_STREAMS_US
+from companion.recorder import FlightRecorder, open_recorder_in
+
+TICK_S = 0.01  # session timers run at least this often (wall time), s
+MAX_BATCH = 64  # datagrams decoded together when a backlog is found
+STALE_MS = 50  # state samples this much older than the newest in a backlog are skipped, ms
+SET_ATTITUDE_TARGET_ID = 82
+
+
+class NoAutopilotError(RuntimeError):
+    """No autopilot heartbeat (or no state stream) within the timeout; one-line message."""
+
+
+@dataclass
+class RunStats:
+    """What the edge measured: bytes, frames, refusals, and trigger-to-send latency."""
+
+    bytes_sent: int = 0
+    setpoint_bytes: int = 0
+    setpoints_transmitted: int = 0
+    setpoints_refused: int = 0
+    state_samples_skipped: int = 0  # superseded in a backlog, never fed (see _stale_samples)
+    frames_received: int = 0
+    # receive of the state datagram -> sendto of the setpoint it caused, by cause, microseconds
+    latency_by_cause_us: dict[str, list[float]] = field(default_factory=dict)
+
+    @property
+    def latency_us(self) -> list[float]:
+        """Trigger-caused setpoints (rule (36)) only."""
+        return self.latency_by_cause_us.get("trigger", [])
+    warnings: list[str] = field(default_factory=list)
+
+
+async def fly(
+    link: UdpLink,
+    session: OffboardSession,
+    core: FlightCore,
+    recorder: FlightRecorder,
+    stop: asyncio.Event,
+    *,
+    connect_timeout_s: float,
+    state_timeout_s: float = 10.0,
+    reference_link: UdpLink | None = None,
+    say: Callable[[str], None] = lambda text: None,
+    hard_timeout_s: float | None = None,
+) -> RunStats:
+    """Run the flight until the core finishes; raise NoAutopilotError on no autopilot.
+
+    ``stop`` (set by Ctrl-C / SIGTERM) is handed to the core once as a StopRequest: it lands.
+    ``hard_timeout_s`` (wall) is a last resort for a silent autopilot after take-off.
+    """
+    loop = asyncio.get_running_loop()
+    stats = RunStats()
+    t0 = loop.time()
+    seq = 0
+    stop_sent = False
+    # the autopilot link is read directly (one wake-up per datagram); a reference link, if any,
+    # through a reader task into a deque that the loop drains (target reports are timestamped)
+    ref_pending: deque[Any] = deque()
+    pumps = [asyncio.create_task(_pump(reference_link, ref_pending))] \
+        if reference_link is not None else []
+    recorder.record_event("flight_start", **start_record(core.cfg, core.opt))
+    # Everything alive now (modules, dialect tables, PROJ) lives for the whole flight: move it out
+    # of the collector's sight, so a full collection in flight scans only what the flight made
+    # (a full collection of it all took 12-46 ms here: 0.06-0.23 s of a 5x-speed mock).
+    gc.collect()
+    gc.freeze()
+
+    def feed(event: Any, t_rx: float | None) -> None:
+        """Feed one input; setpoints go out first, the sidecar records right after."""
+        nonlocal seq
+        records: list[tuple[str, dict[str, Any]]] = [("flight_input", encode_input(event))]
+        for action in core.feed(event):
+            _execute(action, seq, t_rx, records)
+        for kind, fields in records:
+            if kind == "step":
+                recorder.record_step(fields["signals"], t_s=fields["t_s"])
+            else:
+                recorder.record_event(kind, seq=seq, **fields)
+        seq += 1
+
+    def _execute(action: Any, n: int, t_rx: float | None,
+                 records: list[tuple[str, dict[str, Any]]]) -> None:
+        now = loop.time()
+        if isinstance(action, SetpointAction):
+            if not session.send_attitude_target(action.omega_frd_rad_s, action.thrust_norm,
+                                                action.cause, now):
+                stats.setpoints_refused += 1
+            flush(t_rx, action.cause if action.cause != "entry" else None)
+            records.append(("flight_setpoint", {
+                "t_s": action.t_s, "omega_frd_rad_s": action.omega_frd_rad_s,
+                "thrust_norm": action.thrust_norm, "cause": action.cause}))
+        elif isinstance(action, CommandAction):
+            {"offboard": session.set_mode_offboard, "arm": session.arm,
+             "land": session.set_mode_land}[action.name](now)
+        elif isinstance(action, StepAction):
+            records.append(("step", {"t_s": action.t_s, "signals": action.signals}))
+        elif isinstance(action, NoteAction):
+            records.append(("note", {"note": action.kind, "text": action.text}))
+            say(action.text)
+            if action.kind == "warning":
+                stats.warnings.append(action.text)
+        elif isinstance(action, FinishedAction):
+            records.append(("finished", {"ok": action.ok, "reason": action.reason}))
+            say(("done: " if action.ok else "ended: ") + action.reason)
+
+    def flush(t_rx: float | None = None, cause: str | None = None) -> None:
+        for out in session.datagrams_to_send():
+            if link.send(out.data):
+                if out.msgid == SET_ATTITUDE_TARGET_ID:
+                    if t_rx is not None and cause is not None:
+                        stats.latency_by_cause_us.setdefault(cause, []).append(
+                            (time.perf_counter() - t_rx) * 1e6)
+                    stats.setpoint_bytes += len(out.data)
+                    stats.setpoints_transmitted += 1
+                recorder.record_frame(out.data, "tx", cause=out.cause)
+                stats.bytes_sent += len(out.data)
+
+    try:
+        while core.phase != "done":
+            data = link.recv_nowait()
+            is_ref = False
+            if data is None and ref_pending:
+                data, is_ref = ref_pending.popleft(), True
+            if data is None:
+                try:
+                    data = await asyncio.wait_for(link.recv(), TICK_S)
+                except TimeoutError:
+                    data = None
+                except ConnectionError:
+                    raise NoAutopilotError(f"link {link.url} closed") from None
+            t_rx = time.perf_counter()  # the datagram leaves the endpoint's queue
+            now = loop.time()
+            batch = [data] if data is not None else []
+            if data is not None and not is_ref:  # a backlog (after a stall): decode it all,
+                while len(batch) < MAX_BATCH and (more := link.recv_nowait()) is not None:
+                    batch.append(more)  # then control on its newest state only
+            for dgram in batch:
+                result = session.receive_datagram(dgram.data, now)
+                stats.frames_received += len(result.frames)
+                for frame in result.frames:
+                    recorder.record_frame(frame.frame, "rx")
+                if result.from_autopilot and not is_ref:
+                    link.set_peer(dgram.addr)
+            session.tick(now)
+            events = session.events()
+            stale = _stale_samples(events)
+            stats.state_samples_skipped += len(stale)
+            for i, event in enumerate(events):
+                if i in stale:
+                    continue
+                if is_flight_input(event):
+                    feed(event, t_rx if data is not None and not is_ref else None)
+                elif isinstance(event, ev.LinkWarning):
+                    recorder.record_event("link_warning", warning=event.kind, count=event.count)
+            if stop.is_set() and not stop_sent:
+                stop_sent = True
+                feed(StopRequest("interrupted"), None)
+            flush()
+            elapsed = loop.time() - t0
+            if core.phase == "connect" and elapsed > connect_timeout_s:
+                raise NoAutopilotError(f"no autopilot heartbeat on {link.url} within "
+                                       f"{connect_timeout_s:g} s")
+            if core.phase == "streams" and elapsed > connect_timeout_s + state_timeout_s:
+                raise NoAutopilotError("autopilot heard, but no LOCAL_POSITION_NED / "
+                                       f"ATTITUDE_QUATERNION within {state_timeout_s:g} s")
+            if hard_timeout_s is not None and elapsed > hard_timeout_s:
+                stats.warnings.append(f"wall-clock limit of {hard_timeout_s:g} s reached")
+                say(f"ended: wall-clock limit of {hard_timeout_s:g} s reached")
+                break
+    finally:
+        for task in pumps:
+            task.cancel()
+        flush()
+        gc.unfreeze()
+    return stats
+
+
+def _stale_samples(events: list[Any], max_age_ms: int = STALE_MS) -> set[int]:
+    """Indices of state samples more than ``max_age_ms`` older than the newest of their kind.
+
+    Why: after a stall of the companion (an OS scheduling hiccup on a loaded machine) the socket
+    holds a backlog; stepping the controller on every old sample would answer the vehicle late,
+    sample after sample, until the backlog is gone.  Fresh state is worth more than stale state:
+    the old samples are never fed (so the sidecar's inputs are still exactly what the core saw)
+    and the next dt is clamped to dt_max_s as usual.  A simulator's normal bursts (a few samples
+    10 ms apart) are younger than ``max_age_ms`` and all fed.
+    """
+    newest: dict[type, int] = {}
+    for event in events:
+        if isinstance(event, (ev.LocalPosition, ev.AttitudeQuaternion)):
+            kind = type(event)
+            newest[kind] = max(newest.get(kind, event.time_boot_ms), event.time_boot_ms)
+    return {i for i, event in enumerate(events)
+            if isinstance(event, (ev.LocalPosition, ev.AttitudeQuaternion))
+            and event.time_boot_ms < newest[type(event)] - max_age_ms}
+
+
+async def _pump(link: UdpLink, pending: deque[Any]) -> None:
+    """Move datagrams of a secondary link into ``pending`` (drained by the flight loop)."""
+    while True:
+        try:
+            pending.append(await link.recv())
+        except ConnectionError:
+            return
+
+
+# ==================================================================== companion run
+class RunError(RuntimeError):
+    """A one-line reason the run could not start or failed before take-off."""
+
+
+@dataclass(frozen=True, slots=True)
+class RunRequest:
+    target_url: str
+    cfg: Config
+    options: FlightOptions
+    log_dir: Path
+    reference_url: str | None = None
+    verbose: bool = True
+    log_stem: str | None = None
+
+
+# Streams the flight never reads, switched off on the onboard link (SET_MESSAGE_INTERVAL -1):
+# ATTITUDE (30), GLOBAL_POSITION_INT (33), HIGHRES_IMU (105).  At 50-100 Hz each they would be
+# most of the downlink and most of the companion's decoding work, for nothing.
+UNUSED_STREAMS_US: tuple[tuple[int, int], ...] = ((30, -1), (33, -1), (105, -1))
+
+
+def session_config(cfg: Config) -> SessionConfig:
+    """The session for this config: PX4 ids, the target's system id, streams, the rate limit."""
+    lim = cfg.limits.rate_max_rad_s
+    return SessionConfig(target_sysid=cfg.flight.target_sysid,
+                         streams_us=DEFAULT_STREAMS_US + UNUSED_STREAMS_US,
+                         max_rate_rad_s=lim if lim > 0 else ev.MAX_RATE_RAD_S)
+
+
+async def _run_async(req: RunRequest) -> tuple[dict[str, Any], bool]:
+    for url in (req.target_url, req.reference_url):
+        if url is not None:
+            parse_udp_url(url)  # ValueError: one line
+    try:
+        link = await open_udp(req.target_url)
+    except UdpOpenError as exc:
+        raise RunError(str(exc)) from None
+    ref_link = None
+    try:
+        if req.reference_url is not None:
+            try:
+                ref_link = await open_udp(req.reference_url)
+            except UdpOpenError as exc:
+                raise RunError(f"reference link: {exc}") from None
+        try:
+            recorder = open_recorder_in(req.log_dir, req.log_stem)
+        except OSError as exc:
+            raise RunError(f"cannot write the flight log in {req.log_dir}: {exc}") from None
+        core = FlightCore(req.cfg, req.options)
+        session = OffboardSession(session_config(req.cfg))
+        stop = asyncio.Event()
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                loop.add_signal_handler(sig, stop.set)
+            except (NotImplementedError, RuntimeError):  # pragma: no cover - not main thread
+                pass
+
+        def say(text: str) -> None:
+            if req.verbose:
+                print(f"companion: {text}", file=sys.stderr, flush=True)
+
+        fl = req.cfg.flight
+        hard = fl.connect_timeout_s + 10.0 + 10 * (req.options.duration_s + req.options.approach_timeout_s + fl.land_timeout_s)
+        try:
+            stats = await fly(link, session, core, recorder, stop,
+                              connect_timeout_s=fl.connect_timeout_s, reference_link=ref_link,
+                              say=say, hard_timeout_s=hard)
+        except NoAutopilotError as exc:
+            raise RunError(str(exc)) from None
+        finally:
+            recorder.close()
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                try:
+                    loop.remove_signal_handler(sig)
+                except (NotImplementedError, RuntimeError):  # pragma: no cover
+                    pass
+    finally:
+        link.close()
+        if ref_link is not None:
+            ref_link.close()
+    summary = _summary(core, stats, session, recorder.tlog_path, recorder.sidecar_path)
+    ok = core.finished is not None and core.finished.ok
+    return summary, ok
+
+
+def _summary(core: FlightCore, stats: RunStats, session: OffboardSession,
+             tlog: Path | None, sidecar: Path | None) -> dict[str, Any]:
+    s = core.summary()
+    every = [x for v in stats.latency_by_cause_us.values() for x in v]
+    s.update({
+        "setpoints_transmitted": stats.setpoints_transmitted,
+        "setpoints_refused": stats.setpoints_refused,
+        "bytes_sent": stats.bytes_sent,
+        "setpoint_bytes": stats.setpoint_bytes,
+        "frames_received": stats.frames_received,
+        "state_samples_skipped": stats.state_samples_skipped,
+        "latency_us": _percentiles(stats.latency_us),  # trigger-caused setpoints
+        "latency_all_us": _percentiles(every),  # every controller-caused setpoint
+        "link_counters": session.counters,
+        "warnings": stats.warnings[-10:],
+        "tlog": str(tlog) if tlog else None,
+        "sidecar": str(sidecar) if sidecar else None,
+    })
+    return s
+
+
+def _percentiles(samples_us: list[float]) -> dict[str, float | int | None]:
+    lat = sorted(samples_us)
+    if not lat:
+        return {"median": None, "p99": None, "max": None, "n": 0}
+    return {"median": statistics.median(lat), "p99": lat[min(len(lat) - 1, int(0.99 * len(lat)))],
+            "max": lat[-1], "n": len(lat)}
+
+
+def run_flight(req: RunRequest) -> tuple[dict[str, Any], bool]:
+    """Fly one flight; returns (summary, ok). Raises RunError / ValueError with one line."""
+    return asyncio.run(_run_async(req))

@@ -1,0 +1,93 @@
+"""``companion demo``: the built-in mock PX4 and its target on free loopback ports, flown by
+exactly the code of ``companion run`` (:func:`companion.app.run_flight`) with
+configs/mock_case2.toml, then the link-budget summary.
+
+The mock's target reports the paper's reference (40) as FOLLOW_TARGET at 20 Hz with 5 mm noise
+(the issue's reference conditions); ``--truth`` of the mock goes into the log directory beside
+the tlog, for replay's figures.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+from companion.app import RunRequest, run_flight
+from companion.config import load_config
+from companion.flight import FlightOptions
+
+ROOT = Path(__file__).resolve().parents[1]
+DEMO_CONFIG = ROOT / "configs" / "mock_case2.toml"
+TARGET_RATE_HZ = 20.0
+TARGET_NOISE_M = 0.005
+
+
+def run_demo(duration_s: float, speed: float, log_dir: Path, verbose: bool,
+             seed: int = 1) -> tuple[dict[str, Any], bool]:
+    """Start the mock, fly, stop the mock; returns (summary, ok)."""
+    from sitl_mock.launch import start_mock
+
+    if not speed > 0:
+        raise ValueError(f"--speed must be > 0, got {speed}")
+    cfg = load_config(DEMO_CONFIG)
+    stem = "demo-" + time.strftime("%Y%m%d-%H%M%S", time.gmtime())
+    log_dir.mkdir(parents=True, exist_ok=True)
+    truth = log_dir / f"{stem}.truth.jsonl"
+    mock = start_mock("--speed", f"{speed:g}", "--seed", str(seed), "--truth", str(truth),
+                      "--target-rate", f"{TARGET_RATE_HZ:g}", "--target-noise", f"{TARGET_NOISE_M:g}")
+    try:
+        req = RunRequest(f"udpin:127.0.0.1:{mock.onboard_remote}", cfg,
+                         FlightOptions(duration_s=duration_s, settle_s=cfg.simulation.settle_s),
+                         log_dir, verbose=verbose, log_stem=stem)
+        summary, ok = run_flight(req)
+    finally:
+        _, err = mock.stop()
+    try:
+        summary["mock_counters"] = mock.counters(err)
+    except AssertionError:
+        summary["mock_counters"] = None
+    summary["truth"] = str(truth)
+    summary["speed"] = speed
+    summary["link_budget"] = link_budget_hook(summary.get("tlog"))
+    return summary, ok
+
+
+def link_budget_hook(tlog: str | None) -> Any:
+    """The link-budget report of the tlog (issue 6), from companion/linkbudget.py if present.
+
+    HOOK: ``companion.linkbudget.report(tlog_path) -> dict`` (JSON-ready), printed by
+    ``companion.linkbudget.print_report(rep)``.  Without the module (or on its error) the demo
+    still works: None (or ``{"error": ...}``) here, and the CLI prints the setpoint count, bytes
+    and rate it measured itself.
+    """
+    if tlog is None:
+        return None
+    try:
+        from companion import linkbudget
+    except ImportError:
+        return None
+    fn = getattr(linkbudget, "report", None)
+    if not callable(fn):
+        return None
+    try:
+        return fn(tlog)
+    except Exception as exc:  # noqa: BLE001 - the summary must never fail a landed flight
+        return {"error": f"{type(exc).__name__}: {exc}"}
+
+
+def print_link_budget(summary: dict[str, Any]) -> None:
+    """The colleague's tables when the hook produced a report, else our own one line."""
+    rep = summary.get("link_budget")
+    if isinstance(rep, dict) and "setpoints" in rep:
+        try:
+            from companion.linkbudget import print_report
+
+            print_report(rep)
+            return
+        except Exception:  # noqa: BLE001, S110 - fall back to our own line below
+            pass
+    rate = summary.get("setpoints_per_s")
+    rate_text = f"{rate:.2f} setpoints/s while tracking" if rate is not None else "no tracking"
+    print(f"link budget: {summary.get('setpoints_sent')} setpoints "
+          f"({summary.get('setpoint_bytes')} B of {summary.get('bytes_sent')} B sent), {rate_text}")
