@@ -76,6 +76,53 @@ def _add_demo(sub: Any) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
 
 
+def _add_tradeoff(sub: Any) -> None:
+    p = sub.add_parser(
+        "tradeoff",
+        help="sweep trigger parameters and report conditions: RMSE vs setpoints per second",
+        description="Sweep trigger parameters (y, theta, keep-alive, thrust term) and reference "
+        "conditions over seeds, in parallel (local processes or a Dask scheduler); write a CSV "
+        "table and the trade-off plot with periodic-streaming baselines.",
+    )
+    p.add_argument("--config", required=True)
+    p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2",
+                   help="a grid axis (repeatable); keys: y, theta_scale, max_silence_s, "
+                   "thrust_deviation_n, ref_rate, ref_noise, conditioning")
+    p.add_argument("--seeds", type=int, default=3)
+    p.add_argument("--ref-rate", type=float, default=20.0, help="report rate, Hz (0: ideal)")
+    p.add_argument("--ref-noise", type=float, default=0.005, help="report noise std, m")
+    p.add_argument("--workers", type=int, help="local processes (default: one per core)")
+    p.add_argument("--dask", metavar="ADDRESS", help="submit to this Dask scheduler instead")
+    p.add_argument("--out", type=Path, default=Path("out/tradeoff"))
+    p.add_argument("--json", action="store_true", help="print the aggregated points as JSON")
+
+
+def cmd_tradeoff(args: argparse.Namespace) -> int:
+    from companion import tradeoff as to
+
+    load_config(args.config)  # a bad config is refused before any worker starts
+    if args.seeds < 1:
+        raise ConfigError(f"--seeds must be >= 1, got {args.seeds}")
+    grid = to.parse_grid(args.grid) if args.grid else dict(to.DEFAULT_GRID)
+    specs = to.build_specs(args.config, grid, args.seeds, args.ref_rate, args.ref_noise)
+    if args.dask:
+        rows = to.sweep_dask(specs, args.dask)
+    else:
+        rows = to.sweep(specs, workers=args.workers)
+    points = to.aggregate(rows)
+    cfg = load_config(args.config)
+    paper = {"y": f"{cfg.trigger.y:g}"} if "y" in grid else {}
+    title = (f"{Path(args.config).name}: reports {args.ref_rate:g} Hz, noise "
+             f"{args.ref_noise * 1000:g} mm, {args.seeds} seeds")
+    files = to.write_outputs(rows, points, args.out, paper, title)
+    if args.json:
+        print(json.dumps({"points": points, "files": [str(f) for f in files]}))
+    else:
+        for f in files:
+            print(f)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="companion",
@@ -86,6 +133,12 @@ def build_parser() -> argparse.ArgumentParser:
     _add_simulate(sub)
     _add_run(sub)
     _add_demo(sub)
+    from companion.linkbudget import add_linkbudget_parser
+    from companion.replay import add_replay_parser
+
+    add_linkbudget_parser(sub)
+    add_replay_parser(sub)
+    _add_tradeoff(sub)
     return ap
 
 
@@ -219,7 +272,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    handlers = {"simulate": cmd_simulate, "run": cmd_run, "demo": cmd_demo}
+    from companion.linkbudget import cmd_linkbudget
+    from companion.replay import cmd_replay
+
+    handlers = {"simulate": cmd_simulate, "run": cmd_run, "demo": cmd_demo,
+                "link-budget": cmd_linkbudget, "replay": cmd_replay, "tradeoff": cmd_tradeoff}
     try:
         return handlers[args.command](args)
     except (ConfigError, ValueError) as exc:

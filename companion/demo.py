@@ -48,6 +48,9 @@ def run_demo(duration_s: float, speed: float, log_dir: Path, verbose: bool,
     except AssertionError:
         summary["mock_counters"] = None
     summary["truth"] = str(truth)
+    if summary.get("sidecar"):
+        summary.update(truth_metrics(Path(summary["sidecar"]), truth, cfg.simulation.settle_s,
+                                     cfg.flight.reference_offset_ned_m))
     summary["speed"] = speed
     summary["link_budget"] = link_budget_hook(summary.get("tlog"))
     return summary, ok
@@ -91,3 +94,43 @@ def print_link_budget(summary: dict[str, Any]) -> None:
     rate_text = f"{rate:.2f} setpoints/s while tracking" if rate is not None else "no tracking"
     print(f"link budget: {summary.get('setpoints_sent')} setpoints "
           f"({summary.get('setpoint_bytes')} B of {summary.get('bytes_sent')} B sent), {rate_text}")
+
+
+def truth_metrics(sidecar: Path, truth: Path, settle_s: float,
+                  offset_ned_m: tuple[float, float, float]) -> dict[str, Any]:
+    """Tracking error against the mock's ground truth: the true vehicle against the true,
+    noise-free target (+ offset), over the same window as ``rmse_ep_m`` (tracking, after
+    ``settle_s``).  ``rmse_ep_m`` is against the reference the companion used (conditioned
+    reports); this is what the user actually got, and what ``companion simulate`` reports."""
+    import json
+    import math
+
+    track_t = []
+    try:
+        for line in sidecar.read_text(encoding="utf-8").splitlines():
+            if '"phase":"track"' in line:
+                track_t.append(json.loads(line)["signals"]["t_s"])
+    except (OSError, ValueError, KeyError):
+        return {"rmse_true_ep_m": None, "max_true_ep_m": None}
+    if not track_t:
+        return {"rmse_true_ep_m": None, "max_true_ep_m": None}
+    t0, t1 = track_t[0] + settle_s, track_t[-1]
+    sq, mx, n = 0.0, 0.0, 0
+    try:
+        for line in truth.read_text(encoding="utf-8").splitlines():
+            try:
+                rec = json.loads(line)
+            except ValueError:
+                continue  # a cut last line
+            if rec.get("kind") != "state" or rec.get("target_p_ned_m") is None:
+                continue
+            if not t0 <= rec["t_s"] <= t1:
+                continue
+            e = [rec["p_ned_m"][i] - rec["target_p_ned_m"][i] - offset_ned_m[i] for i in range(3)]
+            en = math.sqrt(sum(x * x for x in e))
+            sq += en * en
+            mx = max(mx, en)
+            n += 1
+    except OSError:
+        return {"rmse_true_ep_m": None, "max_true_ep_m": None}
+    return {"rmse_true_ep_m": math.sqrt(sq / n) if n else None, "max_true_ep_m": mx if n else None}

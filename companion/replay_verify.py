@@ -11,7 +11,8 @@ autopilot time) and by how much the instants or values differ:
   fails too. Without decided records the recomputed setpoints are compared with the wire.
 
 The real rerun (``companion.flight.rerun`` with the flight's config and options) is wired by
-:func:`default_rerun` once replay knows them; until then it raises NotImplementedError.
+:func:`default_rerun` re-runs ``companion.flight`` with the config and options the flight
+recorded in its sidecar.
 """
 
 from __future__ import annotations
@@ -179,14 +180,14 @@ def load_inputs(flight: str | Path) -> FlightInputs:
 
 
 def default_rerun(inputs: FlightInputs) -> Sequence[Any]:
-    """Placeholder until the flight's config and options are known to replay.
+    """Re-run the recorded inputs through a fresh flight core, with the flight's own config and
+    options (recorded in the sidecar's ``flight_start`` event): the same code as in flight."""
+    from companion.flight import load_recorded_flight, rerun
 
-    HOOK for the lead: build ``cfg`` / ``options`` of the recorded flight, then
-    ``[a for _seq, a in companion.flight.rerun(cfg, options, inputs.inputs)]``.
-    """
-    raise NotImplementedError(
-        "replay --verify: re-running the flight core is not wired yet "
-        f"({len(inputs.inputs)} flight_input records, {len(inputs.decided)} flight_setpoint records)")
+    if inputs.sidecar_path is None:
+        raise NotImplementedError("replay --verify needs the flight's sidecar (.jsonl) beside the tlog")
+    cfg, options, records, _ = load_recorded_flight(inputs.sidecar_path)
+    return [a for _seq, a in rerun(cfg, options, records)]
 
 
 def verify(flight: str | Path, rerun: Rerun | None = None, *, tol: float = 1e-9) -> VerifyResult:
