@@ -235,10 +235,12 @@ def test_verify_without_decisions_compares_the_wire(tmp_path: Path) -> None:
         ("rerun", 3, "thrust_norm")]
 
 
-def test_verify_without_the_flight_core_says_so(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    tlog = _flight(tmp_path, truth=False, seconds=0.5)
+def test_verify_of_a_recording_without_its_flight_config_says_so(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    tlog = _flight(tmp_path, truth=False, seconds=0.5)  # synthetic: no flight_start record
     assert _cli(["replay", str(tlog), "--verify"]) == 2
-    assert "not wired yet" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "no flight_start record" in err and len(err.strip().splitlines()) == 1
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -264,3 +266,30 @@ def test_demo_recording_gives_the_whole_figure_set(tmp_path: Path) -> None:
     assert _cli(["replay", str(tlog.parent), "--out", str(out)]) == 0
     assert {p.name for p in out.glob("*.png")} == ALL_FIGURES
     assert "true D = m*d from" in (out / "summary.md").read_text()
+
+
+@pytest.mark.integration
+def test_verify_passes_on_the_demo_recording_and_fails_when_a_setpoint_is_altered(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Bit for bit: the recorded inputs through a fresh flight core give the same setpoints."""
+    import json
+
+    from tests.test_linkbudget import run_demo_or_skip
+
+    tlog = run_demo_or_skip(tmp_path / "log")
+    assert _cli(["replay", str(tlog), "--verify"]) == 0
+    assert "OK" in capsys.readouterr().out
+    sidecar = tlog.with_suffix(".jsonl")
+    lines = sidecar.read_text().splitlines()
+    for i, line in enumerate(lines):
+        rec = json.loads(line)
+        if rec.get("kind") == "flight_setpoint" and rec.get("cause") == "trigger":
+            rec["thrust_norm"] += 1e-6
+            lines[i] = json.dumps(rec)
+            break
+    else:
+        pytest.fail("no trigger setpoint recorded")
+    sidecar.write_text("\n".join(lines) + "\n")
+    assert _cli(["replay", str(tlog), "--verify"]) == 1
+    out = capsys.readouterr()
+    assert "thrust" in (out.out + out.err)
