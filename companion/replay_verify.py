@@ -170,7 +170,9 @@ def load_inputs(flight: str | Path) -> FlightInputs:
     side_p = sidecar_path_for(tlog)
     side = read_sidecar(side_p) if side_p is not None else None
     others = side.others if side is not None else ()
-    kind = lambda r: r.get("kind") if r.get("k") == "event" else r.get("k")
+    def kind(r: dict[str, Any]) -> Any:
+        return r.get("kind") if r.get("k") == "event" else r.get("k")
+
     inputs = tuple(r for r in others if kind(r) in ("flight_input", "input"))
     decided = tuple(s for r in others if kind(r) == "flight_setpoint" and (s := _decided(r)) is not None)
     return FlightInputs(tlog, side_p, inputs, decided,

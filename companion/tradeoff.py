@@ -123,7 +123,7 @@ def sweep_dask(specs: list[RunSpec], address: Any) -> list[dict[str, Any]]:
     try:
         from distributed import Client
     except ImportError:  # pragma: no cover - depends on the installation
-        raise ConfigError("--dask needs the 'distributed' package: pip install 'companion[dask]'")
+        raise ConfigError("--dask needs the 'distributed' package: pip install 'companion[dask]'") from None
     with Client(address) as client:
         futures = client.map(run_point, specs, pure=False)
         return list(client.gather(futures))

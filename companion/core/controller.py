@@ -26,7 +26,12 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from companion.core.fuzzy import (
-    VECTOR_RULES, adapt, adapt_np, fuzzy_basis, fuzzy_basis_np, theta_dot_varpi_np,
+    VECTOR_RULES,
+    adapt,
+    adapt_np,
+    fuzzy_basis,
+    fuzzy_basis_np,
+    theta_dot_varpi_np,
 )
 from companion.core.observer import ObserverState, discrete_matrices
 from companion.core.trigger import TriggerParams, decide

@@ -6,7 +6,10 @@ import numpy as np
 import pytest
 
 from companion.core.conditioning import (
-    ConditionerParams, add_report, initial_conditioner, reference_at,
+    ConditionerParams,
+    add_report,
+    initial_conditioner,
+    reference_at,
 )
 
 CP = ConditionerParams(order=5, noise_m=0.005, process_psd=0.5, smoother_hz=1.0,

@@ -6,7 +6,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from companion.frames import cross, q_wxyz_from_rotation, rotation_from_q_wxyz, skew, mat_vec
+from companion.frames import cross, mat_vec, q_wxyz_from_rotation, rotation_from_q_wxyz, skew
 from sitl_mock import dynamics
 
 finite = st.floats(min_value=-1e3, max_value=1e3, allow_nan=False)

@@ -20,7 +20,7 @@ def test_observer_converges_to_a_constant_disturbance_and_tracking_holds():
     dt = 0.001
     state = None
     errs, est, truth = [], [], []
-    for k in range(8000):
+    for _ in range(8000):
         m = Measurement(x.p_ned_m, x.v_ned_m_s, x.r_body_to_ned, (0.0, 1.0, 2.0))  # hover point
         if state is None:
             state = init_state(cp, m, 0.0)
