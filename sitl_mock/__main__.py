@@ -16,6 +16,7 @@ import sys
 
 from sitl_mock.config import ConfigError, MockConfig, default_config, load_config, with_instance
 from sitl_mock.server import MockError, RunOptions, serve
+from sitl_mock.signing import SigningKeyError, load_key
 
 
 def _host_port(text: str) -> tuple[str, int]:
@@ -81,6 +82,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="stop after S simulated seconds (0: run until Ctrl-C / SIGTERM)")
     ap.add_argument("--status-interval", type=_nonneg, default=10.0, metavar="S",
                     help="wall seconds between status lines on stderr (0: none)")
+    ap.add_argument("--signing-key", metavar="FILE",
+                    help="require MAVLink 2 signing with this 32-byte key (raw, 64 hex digits "
+                         "or a passphrase; the file must not be readable by group/others); "
+                         "everything the mock sends is signed")
     ap.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
     return ap
 
@@ -134,8 +139,16 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"sitl-mock: error: {exc}", file=sys.stderr)
         return 2
+    key = None
+    if args.signing_key:
+        try:
+            key = load_key(args.signing_key)
+        except SigningKeyError as exc:
+            print(f"sitl-mock: error: {exc}", file=sys.stderr)
+            return 2
     opts = RunOptions(speed=args.speed, duration_s=args.duration, truth_path=args.truth,
-                      status_interval_s=args.status_interval, lockstep=args.lockstep)
+                      status_interval_s=args.status_interval, lockstep=args.lockstep,
+                      signing_key=key)
     try:
         counters = asyncio.run(serve(cfg, opts))
     except MockError as exc:

@@ -5,6 +5,12 @@ the sequence number (only ``MAVLink.send`` advances it, and we never call ``send
 a UDP datagram into frames, and the *classification* of everything that is not a good MAVLink 2
 frame.  Bad input is counted by kind in :class:`Counters` and dropped; nothing here raises on input
 bytes, whatever they are (the fuzz tests feed it random and mutated datagrams).
+
+MAVLink 2 signing (``sitl_mock.signing``): an :class:`Encoder` with :meth:`Encoder.enable_signing`
+signs every frame it packs; a :class:`Decoder` given a :class:`~sitl_mock.signing.Verifier`
+*requires* signing: every frame (HEARTBEAT included: a client's heartbeat does nothing in the mock
+but could make a link send to its sender) must be signed with the key and newer than the last one
+of its stream, or it is dropped and counted as ``unsigned``, ``bad_signature`` or ``replayed``.
 """
 
 from __future__ import annotations
@@ -13,6 +19,8 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
+
+from sitl_mock.signing import Verifier
 
 MAGIC_V2 = 0xFD
 MAGIC_V1 = 0xFE
@@ -34,6 +42,9 @@ class Counters:
     garbage: int = 0  # datagrams (or tails) that hold bytes outside any frame
     undecodable: int = 0  # CRC right but the payload would not unpack
     invalid: int = 0  # decoded but rejected by the autopilot (NaN, out of range, bad target)
+    unsigned: int = 0  # signing required, frame not signed
+    bad_signature: int = 0  # signing required, signature not made with the key
+    replayed: int = 0  # signing required, timestamp not newer than the stream's last
 
     def as_dict(self) -> dict[str, int]:
         return {f.name: getattr(self, f.name) for f in fields(self)}
@@ -60,8 +71,30 @@ class Encoder:
         self._mav.robust_parsing = True
         self.seq = 0
 
+    def enable_signing(self, key: bytes, link_id: int, timestamp_10us: int) -> None:
+        """Sign every frame from now on (MAVLink 2 signing, ``link_id`` 0..255).
+
+        ``timestamp_10us`` is the signing clock (10 us units since 2015-01-01 UTC); the driver
+        moves it with :meth:`advance_signing_clock`, pymavlink adds 1 per frame signed."""
+        if len(key) != 32:
+            raise ValueError("MAVLink signing key must be 32 bytes")
+        signing = self._mav.signing
+        signing.secret_key = bytes(key)
+        signing.link_id = link_id & 0xFF
+        signing.timestamp = max(int(signing.timestamp), int(timestamp_10us))
+        signing.sign_outgoing = True
+
+    def advance_signing_clock(self, timestamp_10us: int) -> None:
+        """Move the signing timestamp forward (never back)."""
+        signing = self._mav.signing
+        signing.timestamp = max(int(signing.timestamp), int(timestamp_10us))
+
+    @property
+    def signing(self) -> bool:
+        return bool(self._mav.signing.sign_outgoing)
+
     def encode(self, msg: Any) -> bytes:
-        """MAVLink 2 frame of ``msg``; advances this sender's sequence number."""
+        """MAVLink 2 frame of ``msg`` (signed if enabled); advances the sequence number."""
         self._mav.seq = self.seq
         frame = bytes(msg.pack(self._mav))
         self.seq = (self.seq + 1) & 0xFF
@@ -71,10 +104,12 @@ class Encoder:
 class Decoder:
     """Splits datagrams into frames and decodes the good MAVLink 2 ones."""
 
-    def __init__(self) -> None:
+    def __init__(self, verifier: Verifier | None = None) -> None:
         self._mav = mavlink.MAVLink(None, srcSystem=0, srcComponent=0)
         self._mav.robust_parsing = True
         self.counters = Counters()
+        self.verifier = verifier  # set: signing required on this link
+        self._refused = False  # the last frame had a good CRC but was refused by signing
 
     def decode_datagram(self, data: bytes) -> list[Any]:
         """All good MAVLink 2 messages of ``data`` in order; everything else is counted."""
@@ -100,6 +135,8 @@ class Decoder:
                 msg = self._decode_v2(frame, plen)
                 if msg is not None:
                     out.append(msg)
+                    i += flen
+                elif self._refused:  # a good frame refused by signing: skip it whole
                     i += flen
                 else:
                     i += 1  # resynchronise on the next magic byte after a bad frame
@@ -134,6 +171,7 @@ class Decoder:
 
     def _decode_v2(self, frame: bytes, plen: int) -> Any | None:
         c = self.counters
+        self._refused = False
         msg_id = frame[7] | (frame[8] << 8) | (frame[9] << 16)
         cls = mavlink.mavlink_map.get(msg_id)
         if cls is None:
@@ -144,6 +182,12 @@ class Decoder:
         if crc != (frame[end] | (frame[end + 1] << 8)):
             c.bad_crc += 1
             return None
+        if self.verifier is not None:
+            refused = self.verifier.check(frame)
+            if refused is not None:
+                setattr(c, refused, getattr(c, refused) + 1)
+                self._refused = True
+                return None
         try:
             msg = self._mav.decode(bytearray(frame))
         except Exception:  # noqa: BLE001 - any failure of the generated code is bad input

@@ -17,6 +17,12 @@ Destinations of a link (:class:`Peers`): the configured remote address from the 
 speaks first, as PX4 does, so a client that only listens -- MAVSDK's ``udpin://`` -- finds it),
 plus every address that has sent a *good* MAVLink 2 frame to that link.  Garbage never adds or
 redirects a destination.
+
+Signing (``RunOptions.signing_key``): every frame the mock sends (autopilot and target) is signed,
+and every frame it receives must be signed with the same key and fresh (``sitl_mock.signing``);
+refused frames are counted and never redirect a link.  The signing clock is the wall clock (UTC),
+whatever the simulation speed, as the MAVLink signing timestamp is defined; this module is the one
+place that reads it.
 """
 
 from __future__ import annotations
@@ -28,18 +34,23 @@ import logging
 import signal
 import socket
 import sys
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, field
 from typing import IO, Any
 
 import numpy as np
 
 from sitl_mock.autopilot import GCS, ONBOARD, Autopilot
 from sitl_mock.config import MockConfig
+from sitl_mock.signing import Verifier, timestamp_10us
 from sitl_mock.target import TargetSystem
 from sitl_mock.truth import TruthWriter
 
 log = logging.getLogger("sitl_mock")
 LINK_NAMES = ("onboard", "gcs")
+BAD_INPUT_LOG_PERIOD_S = 1.0  # wall seconds: bad input is logged at most once per kind per second
+BAD_KINDS = ("bad_crc", "mavlink1", "unknown_id", "truncated", "garbage", "undecodable",
+             "invalid", "unsigned", "bad_signature", "replayed")
 
 
 class MockError(Exception):
@@ -77,6 +88,7 @@ class RunOptions:
     status_interval_s: float = 10.0  # wall seconds between status lines (0 = none)
     tick_s: float = 0.002  # wall seconds between loop iterations
     lockstep: bool = False  # time advances only on the client's SYSTEM_TIME
+    signing_key: bytes | None = field(default=None, repr=False)  # 32 bytes: signing required
 
 
 class _Protocol(asyncio.DatagramProtocol):
@@ -89,6 +101,21 @@ class _Protocol(asyncio.DatagramProtocol):
 
     def error_received(self, exc: Exception) -> None:  # ICMP unreachable etc.: not fatal
         self.server.send_errors += 1
+
+
+RECEIVE_BUFFER_BYTES = 1 << 20  # asked of the kernel (capped by net.core.rmem_max)
+
+
+def _enlarge_receive_buffer(transport: asyncio.BaseTransport) -> None:
+    """A bigger socket receive buffer: a burst of datagrams is queued, not dropped (best effort)."""
+    sock = transport.get_extra_info("socket")
+    if sock is None:
+        return
+    try:
+        if sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF) < RECEIVE_BUFFER_BYTES:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
+    except OSError:
+        pass
 
 
 class MockServer:
@@ -105,6 +132,8 @@ class MockServer:
         self.transports: list[asyncio.DatagramTransport] = []
         self.bound: list[Address] = []
         self.send_errors = 0
+        self.rx_datagrams = [0, 0]  # datagrams received per link, whatever they held
+        self._bad_logged: list[dict[str, int]] = [{}, {}]  # counters at the last bad-input log
         self._loop: asyncio.AbstractEventLoop | None = None
         self._wall0 = 0.0
         self._stopping = False
@@ -135,8 +164,31 @@ class MockServer:
                 raise MockError(f"UDP port {port} on {link.bind_address} ({LINK_NAMES[k]} "
                                 f"link) {what}") from None
             self.transports.append(transport)  # type: ignore[arg-type]
+            _enlarge_receive_buffer(transport)
             self.bound.append(transport.get_extra_info("sockname")[:2])
         self._wall0 = loop.time()
+        if self.opts.signing_key is not None:
+            self._enable_signing(self.opts.signing_key, timestamp_10us(time.time()))
+
+    def _enable_signing(self, key: bytes, now_10us: int) -> None:
+        for k, link in enumerate(self.ap.links):
+            link.encoder.enable_signing(key, link_id=k, timestamp_10us=now_10us)
+            link.decoder.verifier = Verifier(key, now_10us)
+        self.target.encoder.enable_signing(key, link_id=0, timestamp_10us=now_10us)
+
+    def _advance_signing_clock(self) -> None:
+        if self.opts.signing_key is None:
+            return
+        now = timestamp_10us(time.time())
+        for link in self.ap.links:
+            verifier = link.decoder.verifier
+            if verifier is not None:
+                verifier.advance_clock(now)
+                now_link = verifier.now_10us  # never sign older than what was received
+            else:
+                now_link = now
+            link.encoder.advance_signing_clock(now_link)
+        self.target.encoder.advance_signing_clock(now)
 
     def close(self) -> None:
         for t in self.transports:
@@ -153,6 +205,7 @@ class MockServer:
         self._stopping = True
 
     def on_datagram(self, link: int, data: bytes, addr: Any) -> None:
+        self.rx_datagrams[link] += 1
         self.ap.advance(self.sim_now())
         if self.ap.receive(link, data) > 0:
             self.peers[link].note_valid(addr)
@@ -180,6 +233,22 @@ class MockServer:
                 for dest in self.peers[link].destinations():
                     self.transports[link].sendto(data, dest)
 
+    def log_bad_input(self) -> list[str]:
+        """One log line per link and kind of bad input that grew since the last call."""
+        lines = []
+        for k, link in enumerate(self.ap.links):
+            now = link.counters.as_dict()
+            last = self._bad_logged[k]
+            for kind in BAD_KINDS:
+                delta = now[kind] - last.get(kind, 0)
+                if delta > 0:
+                    lines.append(f"{LINK_NAMES[k]} link: {delta} {kind} in the last "
+                                 f"{BAD_INPUT_LOG_PERIOD_S:.0f} s (total {now[kind]})")
+            self._bad_logged[k] = now
+        for line in lines:
+            log.warning(line)
+        return lines
+
     def status_line(self) -> str:
         c = self.ap.counters()
         bad = {k: v for k, v in c.items() if k != "ok" and v}
@@ -191,12 +260,14 @@ class MockServer:
         assert self._loop is not None
         truth = TruthWriter(truth_fh, self.cfg, self.cfg.target.enabled) if truth_fh else None
         next_status = self._loop.time() + self.opts.status_interval_s
+        next_bad_log = self._loop.time() + BAD_INPUT_LOG_PERIOD_S
         n_events = 0
         try:
             while not self._stopping:
                 t = self.sim_now()
                 if self.opts.duration_s > 0.0:
                     t = min(t, self.opts.duration_s)
+                self._advance_signing_clock()
                 self.ap.advance(t)
                 self.flush()
                 self._send_target(self.target.advance(self.ap.t_s))
@@ -207,6 +278,9 @@ class MockServer:
                 for line in self.ap.events[n_events:]:
                     log.info(line)
                 n_events = len(self.ap.events)
+                if self._loop.time() >= next_bad_log:
+                    self.log_bad_input()
+                    next_bad_log = self._loop.time() + BAD_INPUT_LOG_PERIOD_S
                 if self.opts.status_interval_s > 0 and self._loop.time() >= next_status:
                     log.info(self.status_line())
                     next_status += self.opts.status_interval_s
@@ -216,6 +290,8 @@ class MockServer:
         finally:
             counters = self.ap.counters()
             counters["send_errors"] = self.send_errors
+            counters["onboard_datagrams"] = self.rx_datagrams[ONBOARD]
+            counters["gcs_datagrams"] = self.rx_datagrams[GCS]
             if truth:
                 truth.write_states(self.ap.truth_to_write())
                 truth.close(self.ap.t_s, counters)
@@ -238,6 +314,7 @@ async def serve(cfg: MockConfig, opts: RunOptions, ready_out: IO[str] = sys.stdo
         "onboard_remote": list(server.peers[ONBOARD].default or ()),
         "gcs_remote": list(server.peers[GCS].default or ()), "speed": opts.speed,
         "target_system_id": cfg.target.system_id if cfg.target.enabled else None,
+        "signing": opts.signing_key is not None,
     }
     print("sitl-mock ready " + json.dumps(ready), file=ready_out, flush=True)
     truth_fh = open(opts.truth_path, "w", encoding="utf-8") if opts.truth_path else None
