@@ -38,8 +38,10 @@ def in_process(sim_s: float) -> float:
     return sim_s / (time.perf_counter() - t0)
 
 
-def with_process(speed: float, duration_s: float) -> tuple[float, float, int]:
-    mock = start_mock("--speed", str(speed), "--duration", str(duration_s))
+def with_process(speed: float, duration_s: float, max_catch_up_s: float = 0.02
+                 ) -> tuple[float, float, int]:
+    mock = start_mock("--speed", str(speed), "--duration", str(duration_s),
+                      "--max-catch-up", str(max_catch_up_s))
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", mock.onboard_remote))
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
@@ -79,12 +81,18 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=30.0, help="simulated seconds")
     args = ap.parse_args()
     print(f"in-process autopilot: {in_process(10.0):.1f}x real time (ceiling)")
-    factor, stream_factor, n = with_process(args.speed, args.duration)
-    print(f"sitl-mock --speed {args.speed:g}: achieved {factor:.2f}x real time "
-          f"(telemetry span {stream_factor:.2f}x), {n} messages received "
-          f"({n / (args.duration / factor):.0f}/s wall)")
-    ok = factor >= 0.95 * args.speed
-    print("sustained" if ok else "NOT sustained")
+    ok = True
+    # the pure wall clock measures what the mock can sustain; the default caps the catch-up
+    # after a host stall (the simulation slows down instead), which costs speed on a busy host
+    for cap, label in ((0.0, "wall clock (--max-catch-up 0)"), (0.02, "default --max-catch-up 0.02")):
+        factor, stream_factor, n = with_process(args.speed, args.duration, cap)
+        sustained = factor >= 0.95 * args.speed
+        print(f"sitl-mock --speed {args.speed:g}, {label}: achieved {factor:.2f}x real time "
+              f"(telemetry span {stream_factor:.2f}x), {n} messages received "
+              f"({n / (args.duration / factor):.0f}/s wall): "
+              f"{'sustained' if sustained else 'NOT sustained'}")
+        if cap == 0.0:
+            ok = sustained
     return 0 if ok else 1
 
 

@@ -62,6 +62,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="HOST:PORT the GCS link sends to (127.0.0.1:14550)")
     ap.add_argument("--speed", type=float, default=1.0,
                     help="simulated seconds per real second (like PX4_SIM_SPEED_FACTOR)")
+    ap.add_argument("--max-catch-up", type=float, default=0.02, metavar="S",
+                    help="simulated seconds the clock may advance in one step after a host stall "
+                    "(the simulation slows down instead); 0 = follow the wall clock exactly")
     ap.add_argument("--lockstep", action="store_true",
                     help="simulated time advances only when the onboard client sends "
                          "SYSTEM_TIME (time_boot_ms = advance to); deterministic")
@@ -148,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
     opts = RunOptions(speed=args.speed, duration_s=args.duration, truth_path=args.truth,
                       status_interval_s=args.status_interval, lockstep=args.lockstep,
-                      signing_key=key)
+                      signing_key=key, max_catch_up_s=args.max_catch_up)
     try:
         counters = asyncio.run(serve(cfg, opts))
     except MockError as exc:

@@ -48,6 +48,7 @@ from sitl_mock.truth import TruthWriter
 
 log = logging.getLogger("sitl_mock")
 LINK_NAMES = ("onboard", "gcs")
+MAX_CATCH_UP_S = 0.02  # simulated seconds the clock may advance in one step (see sim_now)
 BAD_INPUT_LOG_PERIOD_S = 1.0  # wall seconds: bad input is logged at most once per kind per second
 BAD_KINDS = ("bad_crc", "mavlink1", "unknown_id", "truncated", "garbage", "undecodable",
              "invalid", "unsigned", "bad_signature", "replayed")
@@ -86,8 +87,9 @@ class RunOptions:
     duration_s: float = 0.0  # stop after this much simulated time (0 = run until signalled)
     truth_path: str | None = None
     status_interval_s: float = 10.0  # wall seconds between status lines (0 = none)
-    tick_s: float = 0.002  # wall seconds between loop iterations
+    tick_s: float = 0.002  # loop period, s (simulated time: divided by the speed on the wall clock)
     lockstep: bool = False  # time advances only on the client's SYSTEM_TIME
+    max_catch_up_s: float = MAX_CATCH_UP_S  # see MockServer.sim_now; 0 = follow the wall clock
     signing_key: bytes | None = field(default=None, repr=False)  # 32 bytes: signing required
 
 
@@ -136,6 +138,10 @@ class MockServer:
         self._bad_logged: list[dict[str, int]] = [{}, {}]  # counters at the last bad-input log
         self._loop: asyncio.AbstractEventLoop | None = None
         self._wall0 = 0.0
+        self._wall_last = 0.0
+        self._sim_t = 0.0
+        self.clock_slips = 0  # host stalls that slowed the simulation down
+        self.clock_slip_s = 0.0  # simulated seconds not simulated because of them
         self._stopping = False
 
     async def open(self) -> None:
@@ -167,6 +173,7 @@ class MockServer:
             _enlarge_receive_buffer(transport)
             self.bound.append(transport.get_extra_info("sockname")[:2])
         self._wall0 = loop.time()
+        self._wall_last = self._wall0
         if self.opts.signing_key is not None:
             self._enable_signing(self.opts.signing_key, timestamp_10us(time.time()))
 
@@ -196,10 +203,25 @@ class MockServer:
         self.transports = []
 
     def sim_now(self) -> float:
+        """Simulated time: the wall clock times ``speed``, except that one step of it never
+        exceeds ``MAX_CATCH_UP_S``.  A host stall (a descheduled VM, a GC pause) then slows the
+        simulation down, as PX4's lockstep does, instead of flying the vehicle blind on its held
+        setpoint for speed x stall seconds while the companion is stalled too.
+        ``max_catch_up_s = 0`` keeps the pure wall clock (for measuring the reachable speed)."""
         assert self._loop is not None
         if self.opts.lockstep:
             return self.ap.t_s
-        return (self._loop.time() - self._wall0) * self.opts.speed
+        wall = self._loop.time()
+        step = (wall - self._wall_last) * self.opts.speed
+        self._wall_last = wall
+        cap = self.opts.max_catch_up_s
+        if cap > 0.0 and step > cap:
+            self.clock_slip_s += step - cap
+            self.clock_slips += 1
+            step = cap
+        if step > 0.0:
+            self._sim_t += step
+        return self._sim_t
 
     def stop(self) -> None:
         self._stopping = True
@@ -286,10 +308,14 @@ class MockServer:
                     next_status += self.opts.status_interval_s
                 if self.opts.duration_s > 0.0 and self.ap.t_s >= self.opts.duration_s - 1e-6:
                     break
-                await asyncio.sleep(self.opts.tick_s)
+                # tick_s of *simulated* time per iteration at any speed: faster than real time,
+                # a wall-clock tick would batch telemetry and delay setpoints by tick_s * speed
+                await asyncio.sleep(self.opts.tick_s / max(1.0, self.opts.speed))
         finally:
             counters = self.ap.counters()
             counters["send_errors"] = self.send_errors
+            counters["clock_slips"] = self.clock_slips
+            counters["clock_slip_s"] = round(self.clock_slip_s, 6)
             counters["onboard_datagrams"] = self.rx_datagrams[ONBOARD]
             counters["gcs_datagrams"] = self.rx_datagrams[GCS]
             if truth:

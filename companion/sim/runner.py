@@ -58,6 +58,7 @@ def run(
     duration_s: float | None = None,
     progress: Callable[[float], None] | None = None,
     step_ns: list[int] | None = None,
+    uplink_delay_s: float = 0.0,
 ) -> SimResult:
     """Simulate ``cfg`` in lockstep; one ``seed`` gives one run, bit for bit.
 
@@ -66,6 +67,8 @@ def run(
     = m_o d + (m_o / m - 1) f - Theta_hat^T varpi, computed from the plant's truth.
 
     ``step_ns``, when given, receives the duration of every controller step (benchmarks only).
+    ``uplink_delay_s`` delays every command on its way to the vehicle (link and autopilot
+    latency), rounded to whole control steps.
     """
     sim = cfg.simulation
     dt = sim.dt_s
@@ -88,6 +91,10 @@ def run(
     x = dynamics.initial_state(sim.p0_ned_m, sim.v0_ned_m_s)
     m_o, m_true = cp.m_o_kg, pc.mass_kg
     rate_tau = pc.rate_tau_s
+    delay_steps = int(round(uplink_delay_s / dt))
+    if delay_steps < 0:
+        raise ValueError(f"uplink delay must be >= 0, got {uplink_delay_s}")
+    pending: list[tuple[float, tuple[float, float, float]]] = []
     om: tuple[float, ...] = (0.0, 0.0, 0.0)
 
     cols = {k: np.full((n, 3), np.nan) for k in (
@@ -153,12 +160,19 @@ def run(
             diverged = True
             break
         if k + 1 < n:
+            thrust_cmd, omega_cmd = out.thrust_n, out.omega_frd_rad_s
+            if delay_steps:
+                pending.append((thrust_cmd, omega_cmd))
+                thrust_cmd, omega_cmd = pending[0] if len(pending) > delay_steps else (
+                    pending[0][0] if k < delay_steps else thrust_cmd, (0.0, 0.0, 0.0))
+                if len(pending) > delay_steps:
+                    pending.pop(0)
             if rate_tau > 0.0:  # the vehicle's rate loop: first-order lag towards the command
                 c = 1.0 - math.exp(-dt / rate_tau)
-                om = tuple(om[i] + c * (out.omega_frd_rad_s[i] - om[i]) for i in range(3))
+                om = tuple(om[i] + c * (omega_cmd[i] - om[i]) for i in range(3))
             else:
-                om = out.omega_frd_rad_s
-            x = dynamics.step(plant_p, x, out.thrust_n, om, dt, rng_plant)
+                om = omega_cmd
+            x = dynamics.step(plant_p, x, thrust_cmd, om, dt, rng_plant)
         if progress is not None and k % 1000 == 0:
             progress(t)
     wall = time.perf_counter() - wall0
