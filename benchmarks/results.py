@@ -1,0 +1,83 @@
+"""Run the benchmarks and write benchmarks/RESULTS.md from their output (nothing hand-typed).
+
+    python benchmarks/results.py [--quick]
+
+Each benchmark runs as its own process, one after the other, on this machine; its command and
+its output are copied verbatim.  Ratios measured side by side in one run are what count on a
+shared machine: read absolute times with that in mind.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+BENCHMARKS = [
+    ("Controller step and simulation speed (issue 2, issue 8: l = 9, 27, 81 rules)",
+     ["benchmarks/bench_core.py", "--rules", "9", "27", "81"], []),
+    ("Section V side by side (issue 2)", ["benchmarks/paper_cases.py"], ["--seeds", "0", "1"]),
+    ("Reference conditioning, 20 Hz reports with 5 mm noise (issue 5)",
+     ["benchmarks/reference_conditioning.py"], ["--seeds", "0", "1"]),
+    ("Telemetry-to-setpoint latency over loopback UDP (issue 4)",
+     ["benchmarks/bench_latency.py", "--duration", "10", "--speed", "1"], []),
+    ("Link-budget scan vs pymavlink's full parse (issue 6)",
+     ["benchmarks/bench_linkbudget.py"], []),
+    ("Mock speed factor (issue 3)", ["benchmarks/bench_mock_speed.py", "--speed", "10"], []),
+    ("Event-triggered companion vs periodic and position streaming (issue 8)",
+     ["benchmarks/compare.py"], []),
+]
+
+
+def machine() -> str:
+    cpu = platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return (f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+            f"{platform.system()} {platform.release()}")
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true", help="fewer seeds where a script takes them")
+    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "RESULTS.md")
+    args = ap.parse_args()
+    parts = ["# Benchmark results", "",
+             f"Written by `python benchmarks/results.py` on {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}.",
+             f"Machine: {machine()}.", "",
+             "Every block below is the verbatim output of the command above it.", ""]
+    failed = 0
+    for title, cmd, quick in BENCHMARKS:
+        script = ROOT / cmd[0]
+        if not script.exists():
+            parts += [f"## {title}", "", f"`{' '.join(cmd)}`: not present in this checkout.", ""]
+            continue
+        argv = [sys.executable, *cmd] + (quick if args.quick else [])
+        shown = "python " + " ".join(argv[1:])
+        print(f"running: {shown}", file=sys.stderr, flush=True)
+        t0 = time.monotonic()
+        proc = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=1800)
+        wall = time.monotonic() - t0
+        out = proc.stdout.strip() or proc.stderr.strip()
+        status = "" if proc.returncode == 0 else f" (exit code {proc.returncode})"
+        failed += proc.returncode != 0
+        parts += [f"## {title}", "", f"`{shown}` ({wall:.0f} s wall{status})", "", "```",
+                  out, "```", ""]
+    args.out.write_text("\n".join(parts), encoding="utf-8")
+    print(args.out)
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
