@@ -160,7 +160,9 @@ def test_target_on_its_own_link_and_clock_is_tracked(tmp_path: Path) -> None:
     from sitl_mock.target import TargetSystem
 
     speed = 2.0
-    mock = start_mock("--speed", f"{speed:g}", "--seed", "3", "--no-target")
+    # the target below runs on the wall clock, so the mock must too: with its default stall
+    # cap the simulated world would slow down under the target's feet
+    mock = start_mock("--speed", f"{speed:g}", "--seed", "3", "--no-target", "--max-catch-up", "0")
     ref_port = free_udp_ports(1)[0]
     stop = threading.Event()
 
