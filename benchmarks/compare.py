@@ -1,0 +1,411 @@
+"""Issue 8: the event-triggered companion against the alternatives, on the same Case 2 flight.
+
+    python benchmarks/compare.py [--duration S] [--speed N] [--seed N] [--json]
+                                 [--methods event,position_20,...] [--out DIR]
+
+Every method flies the same flight against its own fresh mock PX4 (``sitl_mock``, same
+``--seed``, the target's FOLLOW_TARGET reports at 20 Hz with 5 mm noise, ``--speed N``), one after
+the other in one run:
+
+* ``event``: the companion as ``companion demo`` flies it (configs/mock_case2.toml as is: rule
+  (36) with Table II's theta and y, plus our thrust term ``thrust_deviation_n = 0.5 N``);
+* ``event_paper``: the paper's rule (36) alone, ``thrust_deviation_n = 0`` (theta, y unchanged;
+  still the 0.5 s keep-alive PX4's COM_OF_LOSS_T needs and thrust held with the rates, since one
+  SET_ATTITUDE_TARGET carries both);
+* ``periodic_<hz>``: the same controller and reference conditioning, SET_ATTITUDE_TARGET every
+  1/hz s (``[trigger] transmit = "periodic"``).  The flight core steps once per
+  LOCAL_POSITION_NED (100 Hz), so a period rounds up to whole steps: 250 Hz is at most 100/s;
+  ``setpoints_per_s`` is what went on the wire.  ``periodic_20`` sends in step with the 20 Hz
+  target reports (both on the mock's clock); ``periodic_25`` (40 ms against 50 ms reports) walks
+  through every phase of the reports, the de-phased neighbour.  ``periodic_20_drift`` streams
+  20 Hz against reports at 19.5 Hz (the only change: ``--target-rate 19.5`` of its mock), so the
+  phase drifts through a full cycle every 2 s;
+* ``position_20``: benchmarks/position_baseline.py, SET_POSITION_TARGET_LOCAL_NED of the
+  reported target position (+ offset) at 20 Hz to the mock's own PX4-like cascade, as MAVSDK's
+  offboard examples do; ``position_ff_20`` (extra) also sends the target's velocity (slope of a
+  quadratic fit to the last 0.5 s of reports) as the cascade's feed-forward, the stronger client.
+
+Metrics, the same rule for every method (autopilot time, i.e. the mock's simulated seconds):
+* ``rmse_ep_m``, ``max_ep_m``: ||p - p_target - offset|| of the TRUE vehicle against the TRUE,
+  noise-free target, from the mock's truth file, over [tracking start + 5 s, tracking end];
+* ``setpoints_per_s``, ``bytes_per_s``: setpoint frames (SET_ATTITUDE_TARGET or
+  SET_POSITION_TARGET_LOCAL_NED) sent while tracking, [tracking start, tracking end], and their
+  bytes on the wire (MAVLink 2 frame: header + payload + CRC); ``uplink_bytes_per_s`` adds every
+  other frame sent in that window (heartbeats, commands); ``share_57600`` = bytes_per_s / 5760 B/s
+  (a 57 600 baud serial link, 8N1).
+Frames are read back from each flight's .tlog (``companion.tlog.scan_tlog``) and put on the
+autopilot's clock through its time_boot_ms; tracking start/end are the companion's ``track``
+steps (its sidecar) or the baseline's switch to the target / AUTO.LAND.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+BENCH = Path(__file__).resolve().parent
+if str(BENCH) not in sys.path:
+    sys.path.insert(0, str(BENCH))
+
+from companion.app import RunRequest, run_flight  # noqa: E402
+from companion.config import Config, load_config, replace_section  # noqa: E402
+from companion.demo import DEMO_CONFIG, TARGET_NOISE_M, TARGET_RATE_HZ  # noqa: E402
+from companion.flight import FlightOptions  # noqa: E402
+from companion.tlog import scan_tlog  # noqa: E402
+
+LINK_57600_B_S = 5760.0  # 57 600 baud, 10 bits per byte (8N1), B/s
+SETPOINT_MSGIDS = (82, 84)  # SET_ATTITUDE_TARGET, SET_POSITION_TARGET_LOCAL_NED
+AUTOPILOT_IDS = (1, 1)
+CLIENT_IDS = (1, 191)  # the companion and the baseline both send as system 1, component 191
+CLOCK_MSGIDS = (30, 31, 32)  # ATTITUDE, ATTITUDE_QUATERNION, LOCAL_POSITION_NED: time_boot_ms first
+SETTLE_S = 5.0  # metrics window starts this long after tracking began, s
+BASELINE = "position_20"
+
+
+@dataclass(frozen=True)
+class Method:
+    """One row of the comparison: a companion config (or the position baseline) and its mock."""
+
+    name: str
+    what: str
+    trigger: dict[str, Any] | None = None  # replace_section(cfg, "trigger", **trigger); None: as is
+    position_hz: float | None = None  # the position baseline at this rate instead of the companion
+    velocity_ff: bool = False  # the position baseline also sends a velocity feed-forward
+    target_rate_hz: float = TARGET_RATE_HZ
+    extra: bool = False  # not in the issue's list (shown, and in --json, all the same)
+
+
+METHODS: tuple[Method, ...] = (
+    Method("event", "rule (36), Table II theta/y + thrust term 0.5 N (flight default)"),
+    Method("event_paper", "rule (36) alone (thrust_deviation_n = 0), keep-alive 0.5 s",
+           trigger={"thrust_deviation_n": 0.0}, extra=True),
+    Method("periodic_20", "periodic 20 Hz, in step with the 20 Hz reports",
+           trigger={"transmit": "periodic", "periodic_hz": 20.0}),
+    Method("periodic_20_drift", "periodic 20 Hz, reports at 19.5 Hz (phase drifts)",
+           trigger={"transmit": "periodic", "periodic_hz": 20.0}, target_rate_hz=19.5, extra=True),
+    Method("periodic_25", "periodic 25 Hz (40 ms vs 50 ms reports: every phase)",
+           trigger={"transmit": "periodic", "periodic_hz": 25.0}, extra=True),
+    Method("periodic_50", "periodic 50 Hz",
+           trigger={"transmit": "periodic", "periodic_hz": 50.0}),
+    Method("periodic_250", "periodic 250 Hz asked (one step = 10 ms: <= 100/s)",
+           trigger={"transmit": "periodic", "periodic_hz": 250.0}),
+    Method(BASELINE, "SET_POSITION_TARGET_LOCAL_NED of the reports, 20 Hz, PX4 cascade",
+           position_hz=20.0),
+    Method("position_ff_20", "position_20 + velocity feed-forward (quadratic fit, 0.5 s of reports)",
+           position_hz=20.0, velocity_ff=True, extra=True),
+)
+
+
+@dataclass
+class Flight:
+    """What a method's flight left behind, before the metrics."""
+
+    ok: bool
+    reason: str
+    tlog: Path | None
+    truth: Path
+    track_start_s: float | None
+    track_end_s: float | None
+    mock_counters: dict[str, Any] | None = None
+    notes: dict[str, Any] = field(default_factory=dict)
+
+
+def mock_args(speed: float, seed: int, truth: Path, target_rate_hz: float) -> list[str]:
+    """The mock's flags for the comparison's flight (``companion demo``'s, rate aside)."""
+    return ["--speed", f"{speed:g}", "--seed", str(seed), "--truth", str(truth),
+            "--target-rate", f"{target_rate_hz:g}", "--target-noise", f"{TARGET_NOISE_M:g}"]
+
+
+def fly_companion(cfg: Config, duration_s: float, speed: float, seed: int, log_dir: Path,
+                  stem: str, target_rate_hz: float = TARGET_RATE_HZ) -> Flight:
+    """``companion.demo.run_demo`` with a config object: start the mock, ``run_flight``, stop it."""
+    from sitl_mock.launch import start_mock
+
+    truth = log_dir / f"{stem}.truth.jsonl"
+    mock = start_mock(*mock_args(speed, seed, truth, target_rate_hz))
+    try:
+        req = RunRequest(f"udpin:127.0.0.1:{mock.onboard_remote}", cfg,
+                         FlightOptions(duration_s=duration_s, settle_s=cfg.simulation.settle_s),
+                         log_dir, verbose=False, log_stem=stem)
+        summary, ok = run_flight(req)
+    finally:
+        _, err = mock.stop()
+    counters = _counters(mock, err)
+    sidecar = summary.get("sidecar")
+    t0, t1 = track_window(Path(sidecar)) if sidecar else (None, None)
+    tlog = summary.get("tlog")
+    return Flight(bool(ok), str(summary.get("reason", "")), Path(tlog) if tlog else None, truth,
+                  t0, t1, counters,
+                  {"sent_by_cause": summary.get("sent_by_cause"),
+                   "companion_rmse_ep_m": summary.get("rmse_ep_m"),
+                   "offboard_failsafes": summary.get("offboard_failsafes")})
+
+
+def fly_position(rate_hz: float, duration_s: float, speed: float, seed: int, log_dir: Path,
+                 stem: str, offset_ned_m: tuple[float, float, float],
+                 takeoff_alt_m: float, velocity_ff: bool = False) -> Flight:
+    """The position baseline (benchmarks/position_baseline.py) against its own mock."""
+    from position_baseline import fly
+
+    from sitl_mock.launch import start_mock
+
+    truth = log_dir / f"{stem}.truth.jsonl"
+    mock = start_mock(*mock_args(speed, seed, truth, TARGET_RATE_HZ))
+    try:
+        res = fly(mock.onboard_remote, mock.onboard_port, duration_s, log_dir / f"{stem}.tlog",
+                  offset_ned_m=offset_ned_m, rate_hz=rate_hz, takeoff_alt_m=takeoff_alt_m,
+                  velocity_ff=velocity_ff)
+    finally:
+        _, err = mock.stop()
+    return Flight(res.ok, res.reason, Path(res.tlog), truth, res.track_start_s, res.track_end_s,
+                  _counters(mock, err), {"notes": res.notes})
+
+
+def _counters(mock: Any, err: str) -> dict[str, Any] | None:
+    try:
+        return dict(mock.counters(err))
+    except AssertionError:
+        return None
+
+
+def track_window(sidecar: Path) -> tuple[float | None, float | None]:
+    """Autopilot time (s) of the first and last ``track`` step in a companion sidecar."""
+    t0 = t1 = None
+    try:
+        with open(sidecar, encoding="utf-8") as fh:
+            for line in fh:
+                if '"phase":"track"' not in line:
+                    continue
+                try:
+                    t = float(json.loads(line)["signals"]["t_s"])
+                except (ValueError, KeyError, TypeError):
+                    continue
+                t0 = t if t0 is None else t0
+                t1 = t
+    except OSError:
+        return None, None
+    return t0, t1
+
+
+def truth_errors(truth: Path, t0_s: float, t1_s: float,
+                 offset_ned_m: tuple[float, float, float]) -> tuple[float | None, float | None, int]:
+    """RMSE and max of ||p - p_target - offset|| (m) over truth states with t0 <= t_s <= t1."""
+    sq, mx, n = 0.0, 0.0, 0
+    with open(truth, encoding="utf-8") as fh:
+        for line in fh:
+            if '"kind":"state"' not in line:
+                continue
+            try:
+                rec = json.loads(line)
+            except ValueError:
+                continue  # a cut last line
+            tp = rec.get("target_p_ned_m")
+            if tp is None or not t0_s <= rec["t_s"] <= t1_s:
+                continue
+            en = math.dist(rec["p_ned_m"], [tp[i] + offset_ned_m[i] for i in range(3)])
+            sq += en * en
+            mx = max(mx, en)
+            n += 1
+    return (math.sqrt(sq / n), mx, n) if n else (None, None, 0)
+
+
+def uplink_on_autopilot_clock(tlog: Path) -> dict[str, np.ndarray | float]:
+    """Frames we sent, each on the autopilot's clock: ``t_s``, ``msgid``, ``bytes`` (arrays of
+    shape (k,)), and the autopilot seconds per wall second of the flight (``speed``)."""
+    scan = scan_tlog(tlog)
+    ap = (scan.sysid == AUTOPILOT_IDS[0]) & (scan.compid == AUTOPILOT_IDS[1])
+    sel = np.flatnonzero(ap & np.isin(scan.msgid, CLOCK_MSGIDS) & ~scan.mavlink1)
+    if sel.size < 2:
+        raise ValueError(f"{tlog}: no timed autopilot telemetry")
+    arr = np.frombuffer(scan.data, dtype=np.uint8)
+    start = scan.frame_offset[sel] + 10
+    plen = arr[scan.frame_offset[sel] + 1].astype(np.int64)
+    ms = np.zeros(sel.size, dtype=np.int64)
+    for k in range(4):  # little-endian uint32; MAVLink 2 zero-truncation reads as zeros
+        ms |= np.where(plen > k, arr[np.minimum(start + k, arr.size - 1)], 0).astype(np.int64) << (8 * k)
+    wall_us = scan.t_us[sel].astype(np.float64)
+    veh_s = np.maximum.accumulate(ms / 1e3)  # UDP may reorder by a frame
+    up = np.flatnonzero((scan.sysid == CLIENT_IDS[0]) & (scan.compid == CLIENT_IDS[1]))
+    speed = float((veh_s[-1] - veh_s[0]) / ((wall_us[-1] - wall_us[0]) / 1e6))
+    return {"t_s": np.interp(scan.t_us[up].astype(np.float64), wall_us, veh_s),
+            "msgid": scan.msgid[up], "bytes": scan.frame_len_bytes[up], "speed": speed}
+
+
+def metrics(f: Flight, offset_ned_m: tuple[float, float, float]) -> dict[str, Any]:
+    """The row of one method (None where the flight gave nothing to measure)."""
+    row: dict[str, Any] = {"ok": f.ok, "reason": f.reason, "rmse_ep_m": None, "max_ep_m": None,
+                           "setpoints_per_s": None, "bytes_per_s": None,
+                           "uplink_bytes_per_s": None, "share_57600": None,
+                           "setpoint_frame_bytes": None, "tracking_s": None,
+                           "speed_measured": None, "clock_slip_s": None}
+    if f.mock_counters:
+        row["clock_slip_s"] = f.mock_counters.get("clock_slip_s")
+    if f.track_start_s is None or f.track_end_s is None or f.tlog is None:
+        return row
+    t0, t1 = f.track_start_s, f.track_end_s
+    row["tracking_s"] = t1 - t0
+    rmse, mx, n = truth_errors(f.truth, t0 + SETTLE_S, t1, offset_ned_m)
+    row.update(rmse_ep_m=rmse, max_ep_m=mx, truth_samples=n)
+    up = uplink_on_autopilot_clock(f.tlog)
+    row["speed_measured"] = up["speed"]
+    t, ids, nbytes = up["t_s"], up["msgid"], up["bytes"]
+    assert isinstance(t, np.ndarray) and isinstance(ids, np.ndarray) and isinstance(nbytes, np.ndarray)
+    inside = (t >= t0) & (t <= t1)
+    sp = inside & np.isin(ids, SETPOINT_MSGIDS)
+    span = t1 - t0
+    if span > 0:
+        row["setpoints_per_s"] = float(sp.sum() / span)
+        row["bytes_per_s"] = float(nbytes[sp].sum() / span)
+        row["uplink_bytes_per_s"] = float(nbytes[inside].sum() / span)
+        row["share_57600"] = row["bytes_per_s"] / LINK_57600_B_S
+    if sp.any():
+        row["setpoint_frame_bytes"] = float(nbytes[sp].mean())
+    return row
+
+
+def run_method(m: Method, base: Config, duration_s: float, speed: float, seed: int,
+               log_dir: Path) -> dict[str, Any]:
+    stem = f"{m.name}-{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}"
+    offset = tuple(float(x) for x in base.flight.reference_offset_ned_m)
+    assert len(offset) == 3
+    off3 = (offset[0], offset[1], offset[2])
+    wall0 = time.monotonic()
+    try:
+        if m.position_hz is not None:
+            f = fly_position(m.position_hz, duration_s, speed, seed, log_dir, stem, off3,
+                             float(base.flight.takeoff_altitude_m), m.velocity_ff)
+        else:
+            cfg = replace_section(base, "trigger", **m.trigger) if m.trigger else base
+            f = fly_companion(cfg, duration_s, speed, seed, log_dir, stem, m.target_rate_hz)
+        row = metrics(f, off3)
+        row.update(f.notes)
+        row["tlog"] = str(f.tlog) if f.tlog else None
+        row["truth"] = str(f.truth)
+    except Exception as exc:  # noqa: BLE001 - one failed method must not hide the others
+        row = {"ok": False, "reason": f"{type(exc).__name__}: {exc}", "rmse_ep_m": None,
+               "max_ep_m": None, "setpoints_per_s": None, "bytes_per_s": None}
+    row["what"] = m.what
+    row["wall_s"] = time.monotonic() - wall0
+    return row
+
+
+def _ratio(a: Any, b: Any) -> float | None:
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)) and b and math.isfinite(a / b):
+        return float(a / b)
+    return None
+
+
+def add_ratios(results: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """Per method, bytes/s and RMSE over position_20's; and the issue's headline figures."""
+    base = results.get(BASELINE, {})
+    for row in results.values():
+        row["bytes_per_s_ratio_vs_position_20"] = _ratio(row.get("bytes_per_s"), base.get("bytes_per_s"))
+        row["rmse_ratio_vs_position_20"] = _ratio(row.get("rmse_ep_m"), base.get("rmse_ep_m"))
+    ev = results.get("event", {})
+    p250 = results.get("periodic_250", {})
+    head: dict[str, Any] = {
+        "position_20_bytes_over_event": _ratio(base.get("bytes_per_s"), ev.get("bytes_per_s")),
+        "periodic_250_bytes_over_event": _ratio(p250.get("bytes_per_s"), ev.get("bytes_per_s")),
+        "event_rmse_over_position_20": _ratio(ev.get("rmse_ep_m"), base.get("rmse_ep_m")),
+    }
+    checks = {}
+    if head["position_20_bytes_over_event"] is not None:
+        checks["event_4x_fewer_bytes_than_position_20"] = head["position_20_bytes_over_event"] >= 4.0
+    if head["periodic_250_bytes_over_event"] is not None:
+        checks["event_10x_fewer_bytes_than_periodic_250"] = head["periodic_250_bytes_over_event"] >= 10.0
+    if head["event_rmse_over_position_20"] is not None:
+        checks["event_rmse_no_worse_than_position_20"] = head["event_rmse_over_position_20"] <= 1.0
+    head["done_when"] = checks
+    return head
+
+
+def _fmt(x: Any, spec: str) -> str:
+    return format(x, spec) if isinstance(x, (int, float)) and not isinstance(x, bool) else "-"
+
+
+def print_table(results: dict[str, dict[str, Any]], head: dict[str, Any], args: Any) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title=f"Case 2 against sitl_mock: --duration {args.duration:g} --speed {args.speed:g} "
+                    f"--seed {args.seed} (target 20 Hz, 5 mm noise; metrics vs the true target, "
+                    f"tracking start + {SETTLE_S:g} s .. end)")
+    for col in ("method", "ok", "rmse_ep_m", "max_ep_m", "setpoints/s", "setpoint B/s",
+                "uplink B/s", "share 57600", "B/s vs pos_20", "RMSE vs pos_20", "speed"):
+        t.add_column(col, justify="left" if col == "method" else "right")
+    for name, r in results.items():
+        share = r.get("share_57600")
+        t.add_row(name, "yes" if r.get("ok") else "NO", _fmt(r.get("rmse_ep_m"), ".4f"),
+                  _fmt(r.get("max_ep_m"), ".4f"), _fmt(r.get("setpoints_per_s"), ".1f"),
+                  _fmt(r.get("bytes_per_s"), ".0f"), _fmt(r.get("uplink_bytes_per_s"), ".0f"),
+                  _fmt(share * 100 if isinstance(share, float) else None, ".1f") + " %",
+                  _fmt(r.get("bytes_per_s_ratio_vs_position_20"), ".3f"),
+                  _fmt(r.get("rmse_ratio_vs_position_20"), ".3f"),
+                  _fmt(r.get("speed_measured"), ".2f"))
+    con = Console(width=200)
+    con.print(t)
+    for name, r in results.items():
+        if not r.get("ok"):
+            con.print(f"[bold]{name}[/]: {r.get('reason')}")
+    con.print("headline: position_20 B/s / event B/s = "
+              f"{_fmt(head['position_20_bytes_over_event'], '.2f')}; periodic_250 B/s / event B/s = "
+              f"{_fmt(head['periodic_250_bytes_over_event'], '.2f')}; event RMSE / position_20 RMSE = "
+              f"{_fmt(head['event_rmse_over_position_20'], '.3f')}; done-when checks: {head['done_when']}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--duration", type=float, default=20.0, help="tracking time per flight, s")
+    ap.add_argument("--speed", type=float, default=2.0,
+                    help="mock --speed (simulated s per wall s; it slows after host stalls)")
+    ap.add_argument("--seed", type=int, default=1, help="mock --seed (plant noise), same for all")
+    ap.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    ap.add_argument("--methods", default="",
+                    help="comma-separated subset of: " + ", ".join(m.name for m in METHODS))
+    ap.add_argument("--out", type=Path, default=ROOT / "out" / "compare", help="logs go here")
+    args = ap.parse_args(argv)
+    if not args.speed > 0 or not args.duration > SETTLE_S:
+        ap.error(f"need --speed > 0 and --duration > {SETTLE_S:g} s")
+    wanted = [s.strip() for s in args.methods.split(",") if s.strip()]
+    known = {m.name: m for m in METHODS}
+    unknown = [w for w in wanted if w not in known]
+    if unknown:
+        ap.error(f"unknown methods {unknown}; known: {list(known)}")
+    methods = [known[w] for w in wanted] if wanted else list(METHODS)
+    base = load_config(DEMO_CONFIG)
+    log_dir = args.out / time.strftime("%Y%m%d-%H%M%S", time.gmtime())
+    log_dir.mkdir(parents=True, exist_ok=True)
+    results: dict[str, dict[str, Any]] = {}
+    for m in methods:
+        if not args.json:
+            print(f"flying {m.name} ...", file=sys.stderr, flush=True)
+        results[m.name] = run_method(m, base, args.duration, args.speed, args.seed, log_dir)
+    head = add_ratios(results)
+    doc = {**results, "headline": head,
+           "run": {"duration_s": args.duration, "speed": args.speed, "seed": args.seed,
+                   "target_rate_hz": TARGET_RATE_HZ, "target_noise_m": TARGET_NOISE_M,
+                   "config": str(DEMO_CONFIG.relative_to(ROOT)), "settle_s": SETTLE_S,
+                   "link_57600_b_s": LINK_57600_B_S, "log_dir": str(log_dir),
+                   "command": " ".join([Path(sys.argv[0]).name, *(argv if argv is not None else sys.argv[1:])])}}
+    (log_dir / "compare.json").write_text(json.dumps(doc, indent=1), encoding="utf-8")
+    if args.json:
+        print(json.dumps(doc, indent=1))
+    else:
+        print_table(results, head, args)
+        print(f"logs and compare.json: {log_dir}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
