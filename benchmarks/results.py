@@ -32,6 +32,8 @@ BENCHMARKS = [
     ("Mock speed factor (issue 3)", ["benchmarks/bench_mock_speed.py", "--speed", "10"], []),
     ("Event-triggered companion vs periodic and position streaming (issue 8)",
      ["benchmarks/compare.py"], []),
+    ("200-run sweep: local processes vs Dask LocalCluster with 1 and 2 workers (issue 8)",
+     ["benchmarks/bench_sweep.py"], []),
 ]
 
 
@@ -52,13 +54,19 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="fewer seeds where a script takes them")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "RESULTS.md")
+    ap.add_argument("--only", help="run only the benchmarks whose script path contains this")
+    ap.add_argument("--append", action="store_true", help="append to --out instead of rewriting")
     args = ap.parse_args()
     parts = ["# Benchmark results", "",
              f"Written by `python benchmarks/results.py` on {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}.",
              f"Machine: {machine()}.", "",
              "Every block below is the verbatim output of the command above it.", ""]
     failed = 0
+    if args.append:
+        parts = []
     for title, cmd, quick in BENCHMARKS:
+        if args.only and args.only not in cmd[0]:
+            continue
         script = ROOT / cmd[0]
         if not script.exists():
             parts += [f"## {title}", "", f"`{' '.join(cmd)}`: not present in this checkout.", ""]
@@ -74,7 +82,10 @@ def main() -> int:
         failed += proc.returncode != 0
         parts += [f"## {title}", "", f"`{shown}` ({wall:.0f} s wall{status})", "", "```",
                   out, "```", ""]
-    args.out.write_text("\n".join(parts), encoding="utf-8")
+    text = "\n".join(parts)
+    if args.append and args.out.exists():
+        text = args.out.read_text(encoding="utf-8").rstrip("\n") + "\n\n" + text
+    args.out.write_text(text, encoding="utf-8")
     print(args.out)
     return 1 if failed else 0
 
