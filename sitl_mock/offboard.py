@@ -44,8 +44,17 @@ class OffboardInput:
     setpoint: Setpoint = field(default_factory=Setpoint)
 
 
+MAX_RATE_RAD_S = 100.0  # beyond this a body rate is garbage, not a command
+MAX_POSITION_M = 1e5  # beyond this a local position is garbage (as the companion refuses it)
+MAX_SPEED_M_S = 100.0
+
+
 def _finite(*xs: float) -> bool:
     return all(math.isfinite(x) for x in xs)
+
+
+def _within(limit: float, *xs: float) -> bool:
+    return all(abs(x) <= limit for x in xs)
 
 
 def accept_attitude_target(inp: OffboardInput, msg: Any, t_s: float) -> str | None:
@@ -64,6 +73,8 @@ def accept_attitude_target(inp: OffboardInput, msg: Any, t_s: float) -> str | No
         )
         if not _finite(*rates):
             return "body rate not finite"
+        if not _within(MAX_RATE_RAD_S, *rates):
+            return "body rate absurd"
         inp.kind, inp.omega_frd_rad_s = "rates", rates
     else:
         q = [float(x) for x in msg.q]
@@ -96,6 +107,8 @@ def accept_position_target(
     v = (float(msg.vx), float(msg.vy), float(msg.vz)) if use_vel else (0.0, 0.0, 0.0)
     if use_pos and not _finite(*p) or use_vel and not _finite(*v):
         return "position or velocity not finite"
+    if use_pos and not _within(MAX_POSITION_M, *p) or use_vel and not _within(MAX_SPEED_M_S, *v):
+        return "position or velocity absurd"
     yaw = current_yaw_rad
     if not mask & YAW_IGNORE:
         if not _finite(msg.yaw):
