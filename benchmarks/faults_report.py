@@ -12,7 +12,9 @@ Mock-side rows need no companion (they use pymavlink clients from ``tests/faults
 
 Companion rows (link faults between the companion and the mock, kill -9 of the companion) are
 run by :func:`companion_link_fault_row` and :func:`companion_kill9_row`, which take the
-companion's command line as a template; ``--companion-cmd`` passes it::
+companion's command line as a template (default :data:`COMPANION_CMD`, this interpreter's
+``companion run ... --json``; the kill -9 row reads the records with
+:func:`companion_records_check`); ``--companion-cmd`` replaces it::
 
     PYTHONPATH=. python benchmarks/faults_report.py [--quick] \\
         [--companion-cmd "companion run --target udpin://127.0.0.1:{listen_port} \\
@@ -40,7 +42,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -365,6 +367,41 @@ def relay_hover_row(profile_name: str, profile: FaultProfile, hold_s: float,
 
 
 # ------------------------------------------------------------------ companion rows (hooks)
+#: ``companion run`` as the companion rows run it (``--companion-cmd`` replaces it): it listens
+#: where the mock (or the relay) sends and answers whoever sent a valid autopilot frame.
+COMPANION_CMD: tuple[str, ...] = (
+    sys.executable, "-m", "companion", "run", "--target", "udpin:{host}:{listen_port}",
+    "--duration", "{duration_s}", "--log", "{log_dir}", "--quiet", "--json")
+
+
+def companion_records_check(log_dir: Path) -> str:
+    """Read the companion's tlog (pymavlink) and sidecar after a kill -9: what survived."""
+    from pymavlink import mavutil
+
+    tlogs, sidecars = sorted(log_dir.glob("*.tlog")), sorted(log_dir.glob("*.jsonl"))
+    if len(tlogs) != 1 or len(sidecars) != 1:
+        return f"RECORDS MISSING ({len(tlogs)} tlog, {len(sidecars)} sidecar)"
+    n_tlog = 0
+    log = mavutil.mavlink_connection(str(tlogs[0]), dialect="common")
+    try:
+        while log.recv_match() is not None:
+            n_tlog += 1
+    except Exception as exc:  # noqa: BLE001 - the report says what broke
+        return f"tlog UNREADABLE after {n_tlog} records ({type(exc).__name__})"
+    finally:
+        log.close()
+    lines = sidecars[0].read_text(encoding="utf-8").splitlines()
+    bad = []
+    for i, line in enumerate(lines):
+        try:
+            json.loads(line)
+        except ValueError:
+            bad.append(i)
+    cut = "last line cut" if bad == [len(lines) - 1] else \
+        "all lines whole" if not bad else f"{len(bad)} BAD LINES"
+    return f"tlog {n_tlog} records read; sidecar {len(lines)} lines, {cut}"
+
+
 def _format_cmd(template: Sequence[str], **values: Any) -> list[str]:
     return [part.format(**values) for part in template]
 
@@ -375,10 +412,18 @@ def companion_link_fault_row(companion_cmd: Sequence[str], profile_name: str,
     """The companion flying against the mock (target on) through the fault relay.
 
     ``companion_cmd`` is the companion's command line with the placeholders of this module's
-    docstring; the companion must fly ``duration_s`` s and exit by itself.  RMSE is to reference
-    (40) from the mock's ground truth, over the time the mock was in OFFBOARD; setpoints/s is
-    what the relay delivered to the mock while the companion ran."""
+    docstring; the companion must fly ``duration_s`` s and exit by itself.  With ``--json`` on
+    its command line (COMPANION_CMD has it) the row reports the companion's own account: its
+    end reason, the tracking RMSE from the mock's ground truth (true vehicle against the true
+    target + offset, tracking after settle_s, as ``companion demo``; companion.demo.truth_metrics)
+    and the setpoints/s it sent while tracking.  Without a JSON summary: RMSE to reference (40)
+    over the time the mock was in OFFBOARD, and what the relay delivered to the mock per second."""
+    from companion.config import load_config
+    from companion.demo import DEMO_CONFIG, truth_metrics
+
     listen = free_udp_ports(1)[0]
+    summary: dict[str, Any] | None = None
+    rmse: float | None = None
     with tempfile.TemporaryDirectory() as tmp, \
             RelayThread(("127.0.0.1", listen), None, a_to_b=profile, b_to_a=profile,
                         seed=seed) as relay:
@@ -389,19 +434,34 @@ def companion_link_fault_row(companion_cmd: Sequence[str], profile_name: str,
         t0 = time.monotonic()
         try:
             proc = subprocess.run(cmd, capture_output=True, text=True, env=_env(), check=False,
-                                  cwd=str(ROOT), timeout=duration_s + 60)
+                                  cwd=str(ROOT), timeout=duration_s + 120)
             rc, tail = proc.returncode, (proc.stderr.strip().splitlines() or [""])[-1]
+            try:
+                summary = json.loads(proc.stdout.strip().splitlines()[-1])
+            except (ValueError, IndexError):
+                summary = None
         except subprocess.TimeoutExpired:
             rc, tail = None, "timed out"
         elapsed = time.monotonic() - t0
         _out, err = mock.stop()
         stats = relay.stats()["a_to_b"]
         states = _truth_states(truth)
+        if summary is not None and summary.get("sidecar"):
+            cfg = load_config(DEMO_CONFIG)
+            rmse = truth_metrics(Path(summary["sidecar"]), truth, cfg.simulation.settle_s,
+                                 cfg.flight.reference_offset_ned_m)["rmse_true_ep_m"]
     offb = [s for s in states if s["mode"] == "OFFBOARD"]
-    rmse = _rmse(offb, offb[0]["t_s"], offb[-1]["t_s"], reference_ned_m) if offb else None
     t_offb = offb[-1]["t_s"] - offb[0]["t_s"] if offb else 0.0
-    happened = f"companion rc={rc}; {t_offb:.1f} s in OFFBOARD" + (f"; {tail[:80]}" if tail else "")
-    return Row(f"link: {profile_name} (companion)", happened, rmse, stats["delivered"] / elapsed,
+    if summary is not None:
+        rate = summary.get("setpoints_per_s")
+        happened = (f"rc={rc}, {summary.get('reason')}; tracked "
+                    f"{summary.get('tracking_s') or 0.0:.1f} s")
+    else:
+        rmse = _rmse(offb, offb[0]["t_s"], offb[-1]["t_s"], reference_ned_m) if offb else None
+        rate = stats["delivered"] / elapsed
+        happened = f"companion rc={rc}; {t_offb:.1f} s in OFFBOARD" + \
+            (f"; {tail[:80]}" if tail else "")
+    return Row(f"link: {profile_name} (companion)", happened, rmse, rate,
                ", ".join(_failsafe_events(err)) or "none",
                _short(stats, ("received", "lost", "blacked_out", "reordered", "duplicated")))
 
@@ -466,7 +526,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="10 000 datagrams per port and 6 s hovers (about a minute)")
     ap.add_argument("--only", choices=("flood", "signing", "process", "link", "companion"),
                     action="append", help="run only these groups (repeatable)")
-    ap.add_argument("--companion-cmd", help="companion command-line template (see docstring)")
+    ap.add_argument("--companion-cmd", help="companion command-line template (see docstring; "
+                    "default: this interpreter's `companion run`, COMPANION_CMD)")
     args = ap.parse_args(argv)
     groups = set(args.only or ("flood", "signing", "process", "link", "companion"))
     n = 10_000 if args.quick else 100_000
@@ -485,14 +546,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             else:
                 rows.append(relay_hover_row(name, PROFILES[name], hold_s))
     if "companion" in groups:
-        if args.companion_cmd:
-            template = shlex.split(args.companion_cmd)
-            for name in LINK_PROFILES:
-                rows.append(companion_link_fault_row(template, name, PROFILES[name]))
-            # PROFILES["blackout2s"] blacks out 5..7 s after the relay starts.
-            rows.append(companion_kill9_row(template))
-        else:
-            rows.append(Row("companion rows", "not run (no --companion-cmd given)"))
+        template = shlex.split(args.companion_cmd) if args.companion_cmd else list(COMPANION_CMD)
+        track_s = 8.0 if args.quick else 20.0
+        for name in LINK_PROFILES:
+            profile = PROFILES[name]
+            if name == "blackout2s":  # PROFILES' 5..7 s is the companion's climb: black out
+                profile = replace(profile, blackout_start_s=11.0)  # while it tracks instead
+            rows.append(companion_link_fault_row(template, name, profile, track_s))
+        rows.append(companion_kill9_row(template, records_check=companion_records_check))
     print(format_table(rows))
     return 0
 

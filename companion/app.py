@@ -12,6 +12,13 @@ companion/flight/inputs.py for the format and ``companion.flight.rerun`` to repl
 :func:`run_flight` is ``companion run`` as a function (open links, build the parts, fly,
 summarise); ``companion demo`` calls the same function.  Failures the user can cause (bad URL,
 busy port, no autopilot) are :class:`RunError` / ValueError with a one-line message.
+
+Faults the edge handles (issue 7): with ``RunRequest.signing_key`` every frame sent is MAVLink 2
+signed (the codec's signing clock is moved from the wall clock before each batch, 10 us units) and
+with ``require_signed_telemetry`` unsigned frames are dropped and counted by the codec; a heartbeat
+timeout while the autopilot's state stream still flows is a lossy link, not a lost autopilot
+(counted as ``heartbeat_gaps``, not fed to the core); after an unplanned end the edge listens a
+moment longer (sending nothing) to tell a restarted autopilot (time_boot_ms started over) apart.
 """
 
 from __future__ import annotations
@@ -44,6 +51,7 @@ from companion.flight import (
 )
 from companion.io.udp import UdpLink, UdpOpenError, open_udp, parse_udp_url
 from companion.link import events as ev
+from companion.link.codec import signing_timestamp_10us
 from companion.link.session import OffboardSession, SessionConfig
 from companion.link.session_config import DEFAULT_STREAMS_US
 from companion.recorder import FlightRecorder, open_recorder_in
@@ -51,6 +59,7 @@ from companion.recorder import FlightRecorder, open_recorder_in
 TICK_S = 0.01  # session timers run at least this often (wall time), s
 MAX_BATCH = 64  # datagrams decoded together when a backlog is found
 STALE_MS = 50  # state samples this much older than the newest in a backlog are skipped, ms
+REBOOT_WATCH_S = 0.5  # after an unplanned end, listen this long (wall) for a rebooted autopilot, s
 SET_ATTITUDE_TARGET_ID = 82
 
 
@@ -76,6 +85,13 @@ class RunStats:
         """Trigger-caused setpoints (rule (36)) only."""
         return self.latency_by_cause_us.get("trigger", [])
     warnings: list[str] = field(default_factory=list)
+    autopilot_rebooted: bool = False  # time_boot_ms started over (seen in flight or just after)
+    heartbeat_gaps: int = 0  # heartbeat timeouts while the autopilot's state stream still flowed
+
+
+def wall_signing_clock() -> int:
+    """MAVLink 2 signing clock from the wall clock: 10 us units since 2015-01-01 UTC."""
+    return signing_timestamp_10us(time.time())
 
 
 async def fly(
@@ -90,17 +106,22 @@ async def fly(
     reference_link: UdpLink | None = None,
     say: Callable[[str], None] = lambda text: None,
     hard_timeout_s: float | None = None,
+    signing_clock: Callable[[], int] | None = None,
 ) -> RunStats:
     """Run the flight until the core finishes; raise NoAutopilotError on no autopilot.
 
     ``stop`` (set by Ctrl-C / SIGTERM) is handed to the core once as a StopRequest: it lands.
     ``hard_timeout_s`` (wall) is a last resort for a silent autopilot after take-off.
+    ``signing_clock`` (when the session's codec signs): the MAVLink 2 signing timestamp now
+    (10 us units, see :func:`wall_signing_clock`); it moves the codec's signing clock forward
+    before every batch of sends (the codec reads no clock).
     """
     loop = asyncio.get_running_loop()
     stats = RunStats()
     t0 = loop.time()
     seq = 0
     stop_sent = False
+    last_state_s: float | None = None  # loop time of the newest state sample from the autopilot
     # the autopilot link is read directly (one wake-up per datagram); a reference link, if any,
     # through a reader task into a deque that the loop drains (target reports are timestamped)
     ref_pending: deque[Any] = deque()
@@ -165,6 +186,8 @@ async def fly(
 
     try:
         while core.phase != "done":
+            if signing_clock is not None:
+                session.codec.advance_signing_clock(signing_clock())
             data = link.recv_nowait()
             is_ref = False
             if data is None and ref_pending:
@@ -196,6 +219,20 @@ async def fly(
             for i, event in enumerate(events):
                 if i in stale:
                     continue
+                if isinstance(event, ev.AutopilotRebooted):
+                    stats.autopilot_rebooted = True
+                elif isinstance(event, (ev.LocalPosition, ev.AttitudeQuaternion)):
+                    last_state_s = now
+                elif isinstance(event, ev.AutopilotLost) and last_state_s is not None and \
+                        now - last_state_s < session.config.heartbeat_timeout_s:
+                    # heartbeats lost on a lossy link (1 Hz: three in a row), but the autopilot's
+                    # 100 Hz state stream still arrives: not an autopilot loss; the session
+                    # reconnects on the next heartbeat.  Ending here would stop the setpoints
+                    # and cause the very failsafe it fears.
+                    stats.heartbeat_gaps += 1
+                    recorder.record_event("link_warning", warning="heartbeat_gap",
+                                          count=stats.heartbeat_gaps)
+                    continue
                 if is_flight_input(event):
                     feed(event, t_rx if data is not None and not is_ref else None)
                 elif isinstance(event, ev.LinkWarning):
@@ -215,6 +252,8 @@ async def fly(
                 stats.warnings.append(f"wall-clock limit of {hard_timeout_s:g} s reached")
                 say(f"ended: wall-clock limit of {hard_timeout_s:g} s reached")
                 break
+        if core.finished is not None and not core.finished.ok and not stats.autopilot_rebooted:
+            await _watch_for_reboot(link, session, stats, say)
     finally:
         for task in pumps:
             task.cancel()
@@ -243,6 +282,31 @@ def _stale_samples(events: list[Any], max_age_ms: int = STALE_MS) -> set[int]:
             and event.time_boot_ms < newest[type(event)] - max_age_ms}
 
 
+async def _watch_for_reboot(link: UdpLink, session: OffboardSession, stats: RunStats,
+                            say: Callable[[str], None], watch_s: float = REBOOT_WATCH_S) -> None:
+    """After an unplanned end, listen (only) for ``watch_s``: was it a restarted autopilot?
+
+    A restarted PX4 may be heard first by its heartbeat (mode HOLD, disarmed: the core ends on
+    "left OFFBOARD") and only then by telemetry whose time_boot_ms started over.  The core is
+    done and is fed nothing more; nothing is sent (the session's queued frames are dropped), so
+    this only improves what the run reports.
+    """
+    loop = asyncio.get_running_loop()
+    end = loop.time() + watch_s
+    while (left := end - loop.time()) > 0:
+        try:
+            dgram = await asyncio.wait_for(link.recv(), left)
+        except (TimeoutError, ConnectionError):
+            break
+        session.receive_datagram(dgram.data, loop.time())
+        if any(isinstance(e, ev.AutopilotRebooted) for e in session.events()):
+            stats.autopilot_rebooted = True
+            say("the autopilot restarted (time_boot_ms started over); not re-arming or "
+                "re-entering OFFBOARD")
+            break
+    session.datagrams_to_send()  # drop: after the end nothing more is transmitted
+
+
 async def _pump(link: UdpLink, pending: deque[Any]) -> None:
     """Move datagrams of a secondary link into ``pending`` (drained by the flight loop)."""
     while True:
@@ -266,6 +330,17 @@ class RunRequest:
     reference_url: str | None = None
     verbose: bool = True
     log_stem: str | None = None
+    signing_key: bytes | None = field(default=None, repr=False)  # 32 bytes: sign everything sent
+    require_signed_telemetry: bool = False  # drop (and count) unsigned frames from the autopilot
+    signing_link_id: int = 1  # MAVLink 2 signing link id of the autopilot link
+
+    def __post_init__(self) -> None:
+        if self.signing_key is not None and len(self.signing_key) != 32:
+            raise ValueError("the MAVLink signing key must be 32 bytes")
+        if self.require_signed_telemetry and self.signing_key is None:
+            raise ValueError("--require-signed-telemetry needs --signing-key")
+        if not 0 <= self.signing_link_id <= 255:
+            raise ValueError(f"signing link id must be in 0..255, got {self.signing_link_id}")
 
 
 # Streams the flight never reads, switched off on the onboard link (SET_MESSAGE_INTERVAL -1):
@@ -303,6 +378,12 @@ async def _run_async(req: RunRequest) -> tuple[dict[str, Any], bool]:
             raise RunError(f"cannot write the flight log in {req.log_dir}: {exc}") from None
         core = FlightCore(req.cfg, req.options)
         session = OffboardSession(session_config(req.cfg))
+        clock = None
+        if req.signing_key is not None:
+            clock = wall_signing_clock
+            session.codec.enable_signing(req.signing_key, link_id=req.signing_link_id,
+                                         timestamp_10us=clock(),
+                                         require_signed=req.require_signed_telemetry)
         stop = asyncio.Event()
         loop = asyncio.get_running_loop()
         for sig in (signal.SIGINT, signal.SIGTERM):
@@ -320,9 +401,9 @@ async def _run_async(req: RunRequest) -> tuple[dict[str, Any], bool]:
         try:
             stats = await fly(link, session, core, recorder, stop,
                               connect_timeout_s=fl.connect_timeout_s, reference_link=ref_link,
-                              say=say, hard_timeout_s=hard)
+                              say=say, hard_timeout_s=hard, signing_clock=clock)
         except NoAutopilotError as exc:
-            raise RunError(str(exc)) from None
+            raise RunError(str(exc) + _signing_hint(session, req)) from None
         finally:
             recorder.close()
             for sig in (signal.SIGINT, signal.SIGTERM):
@@ -335,8 +416,28 @@ async def _run_async(req: RunRequest) -> tuple[dict[str, Any], bool]:
         if ref_link is not None:
             ref_link.close()
     summary = _summary(core, stats, session, recorder.tlog_path, recorder.sidecar_path)
+    if stats.autopilot_rebooted and "rebooted" not in str(summary.get("reason")):
+        summary["reason"] = ("autopilot restarted (time_boot_ms started over; not re-arming or "
+                             f"re-entering OFFBOARD): {summary.get('reason')}")
+    summary["signing"] = req.signing_key is not None
+    summary["rx_datagrams"] = link.rx_datagrams  # every datagram read from the autopilot link
+    summary["rx_dropped"] = link.rx_dropped  # dropped by the endpoint's full queue (oldest first)
+    summary["require_signed_telemetry"] = req.require_signed_telemetry
     ok = core.finished is not None and core.finished.ok
     return summary, ok
+
+
+def _signing_hint(session: OffboardSession, req: RunRequest) -> str:
+    """Why nothing was heard, when signing explains it (counts only; the key never appears)."""
+    bad = session.codec.bad_counts
+    hints = []
+    if bad.get("bad_signature"):
+        hints.append(f"{bad['bad_signature']} frames had a bad signature or an old timestamp "
+                     "(is --signing-key the autopilot's key?)")
+    if bad.get("unsigned"):
+        hints.append(f"{bad['unsigned']} unsigned frames ignored (--require-signed-telemetry; "
+                     "is signing enabled on the autopilot?)")
+    return "; " + "; ".join(hints) if hints else ""
 
 
 def _summary(core: FlightCore, stats: RunStats, session: OffboardSession,
@@ -353,6 +454,8 @@ def _summary(core: FlightCore, stats: RunStats, session: OffboardSession,
         "latency_us": _percentiles(stats.latency_us),  # trigger-caused setpoints
         "latency_all_us": _percentiles(every),  # every controller-caused setpoint
         "link_counters": session.counters,
+        "autopilot_rebooted": stats.autopilot_rebooted,
+        "heartbeat_gaps": stats.heartbeat_gaps,
         "warnings": stats.warnings[-10:],
         "tlog": str(tlog) if tlog else None,
         "sidecar": str(sidecar) if sidecar else None,

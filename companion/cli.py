@@ -60,6 +60,25 @@ def _add_run(sub: Any) -> None:
     p.add_argument("--log", type=Path, default=Path("flights"), help="directory of the .tlog + .jsonl")
     p.add_argument("--json", action="store_true", help="print one JSON object at the end")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    _add_signing(p)
+
+
+def _add_signing(p: Any) -> None:
+    p.add_argument("--signing-key", metavar="FILE",
+                   help="MAVLink 2 signing: sign everything sent with this 32-byte key (raw, 64 "
+                   "hex digits or a passphrase; refused if group/others may read the file)")
+    p.add_argument("--require-signed-telemetry", action="store_true",
+                   help="with --signing-key: ignore (and count) unsigned frames from the autopilot")
+
+
+def _signing_args(args: argparse.Namespace) -> tuple[bytes | None, bool]:
+    """(key, require) from --signing-key / --require-signed-telemetry; errors are one line."""
+    from companion.io.signing_key import load_signing_key
+
+    if args.require_signed_telemetry and not args.signing_key:
+        raise ConfigError("--require-signed-telemetry needs --signing-key FILE")
+    key = load_signing_key(args.signing_key) if args.signing_key else None
+    return key, bool(args.require_signed_telemetry)
 
 
 def _add_demo(sub: Any) -> None:
@@ -236,9 +255,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     from companion.flight import FlightOptions
 
     cfg = load_config(args.config)
+    key, require = _signing_args(args)
     req = RunRequest(args.target, cfg, FlightOptions(reference=args.reference,
                      duration_s=args.duration, settle_s=cfg.simulation.settle_s),
-                     args.log, reference_url=args.reference_link, verbose=not args.quiet)
+                     args.log, reference_url=args.reference_link, verbose=not args.quiet,
+                     signing_key=key, require_signed_telemetry=require)
     try:
         summary, ok = run_flight(req)
     except RunError as exc:

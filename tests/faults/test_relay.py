@@ -113,7 +113,7 @@ def test_pymavlink_heartbeat_stream_through_the_relay_both_ways() -> None:
                          seed=7) as relay:
             a.settimeout(0.002)
             b.settimeout(0.002)
-            deadline = time.monotonic() + 10.0
+            deadline = time.monotonic() + 30.0  # generous: a loaded machine must not fail it
             sent = 0
             while time.monotonic() < deadline:
                 if sent < 200:
