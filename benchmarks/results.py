@@ -10,14 +10,15 @@ shared machine: read absolute times with that in mind.
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from bench_core import machine  # noqa: E402  (one description of the machine for all figures)
 
 BENCHMARKS = [
     ("Controller step and simulation speed (issue 2, issue 8: l = 9, 27, 81 rules)",
@@ -35,19 +36,6 @@ BENCHMARKS = [
     ("200-run sweep: local processes vs Dask LocalCluster with 1 and 2 workers (issue 8)",
      ["benchmarks/bench_sweep.py"], []),
 ]
-
-
-def machine() -> str:
-    cpu = platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return (f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, "
-            f"{platform.system()} {platform.release()}")
 
 
 def main() -> int:

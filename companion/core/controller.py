@@ -31,6 +31,7 @@ from companion.core.fuzzy import (
     adapt_np,
     fuzzy_basis,
     fuzzy_basis_np,
+    theta_dot_varpi,
     theta_dot_varpi_np,
 )
 from companion.core.observer import ObserverState, discrete_matrices
@@ -217,13 +218,7 @@ def step(
         tvx, tvy, tvz = theta_dot_varpi_np(theta, varpi)
     else:
         varpi = fuzzy_basis(z, p.centers, p.inv_width_sq)
-        tvx = tvy = tvz = 0.0
-        j = 0
-        for wk in varpi:
-            tvx += theta[j] * wk
-            tvy += theta[j + 1] * wk
-            tvz += theta[j + 2] * wk
-            j += 3
+        tvx, tvy, tvz = theta_dot_varpi(theta, varpi)
     ke = p.k_eta
     dhx, dhy, dhz = eta[0] + ke[0] * evx, eta[1] + ke[1] * evy, eta[2] + ke[2] * evz
     k2 = p.k2
