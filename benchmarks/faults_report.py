@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import shlex
 import signal
@@ -42,7 +41,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -53,6 +52,18 @@ os.environ.setdefault("MAVLINK20", "1")
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
+from benchmarks.faults_common import (
+    Row,
+    _env,
+    _failsafe_events,
+    _is,
+    _kill,
+    _rmse,
+    _short,
+    _truth_states,
+    _wait_line,
+    kill_and_time_offboard_exit,
+)
 from sitl_mock.codec import Decoder
 from sitl_mock.launch import free_udp_ports, start_mock
 from sitl_mock.signing import timestamp_10us
@@ -69,71 +80,6 @@ from tests.faults.mutations import Mutator
 from tests.faults.relay import PROFILES, FaultProfile, RelayThread
 
 HOVER_SP_NED_M = (0.0, 0.0, -2.0)  # the streamer's setpoint
-FAILSAFE_EVENT = "offboard setpoints lost"
-
-
-@dataclass(frozen=True, slots=True)
-class Row:
-    fault: str
-    happened: str
-    rmse_m: float | None = None
-    setpoints_per_s: float | None = None
-    failsafes: str = "none"
-    counts: str = ""
-
-
-# ------------------------------------------------------------------ helpers
-def _is(kind: str) -> Callable[[Any], bool]:
-    return lambda m: m.get_type() == kind and m.get_srcSystem() == 1
-
-
-def _env() -> dict[str, str]:
-    return dict(os.environ, PYTHONPATH=str(ROOT), MAVLINK20="1")
-
-
-def _failsafe_events(stderr: str) -> list[str]:
-    """The mock's own mode changes after a loss of setpoints (from its log lines)."""
-    out = []
-    for line in stderr.splitlines():
-        if FAILSAFE_EVENT in line and " mode " in line:
-            out.append(line.split(" mode ", 1)[1].split(" (")[0].strip())
-    return out
-
-
-def _truth_states(path: Path) -> list[dict[str, Any]]:
-    if not path.exists():
-        return []
-    return [r for r in (json.loads(line) for line in path.read_text().splitlines() if line)
-            if r.get("kind") == "state"]
-
-
-def _rmse(states: list[dict[str, Any]], t0_s: float, t1_s: float,
-          ref: Callable[[float], Sequence[float]]) -> float | None:
-    errs = [sum((p - r) ** 2 for p, r in zip(s["p_ned_m"], ref(s["t_s"])))
-            for s in states if t0_s <= s["t_s"] <= t1_s]
-    return math.sqrt(sum(errs) / len(errs)) if errs else None
-
-
-def _short(counters: dict[str, int], keys: Sequence[str]) -> str:
-    return " ".join(f"{k}={counters[k]}" for k in keys if counters.get(k))
-
-
-def _wait_line(proc: subprocess.Popen, prefix: str, timeout_s: float) -> str | None:
-    assert proc.stdout is not None
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        line = proc.stdout.readline()
-        if line.startswith(prefix):
-            return line
-        if not line and proc.poll() is not None:
-            return None
-    return None
-
-
-def _kill(proc: subprocess.Popen | None) -> None:
-    if proc is not None and proc.poll() is None:
-        proc.kill()
-        proc.wait(timeout=10)
 
 
 # ------------------------------------------------------------------ mock-side rows
@@ -264,15 +210,7 @@ def kill9_client_row(loss_action: int) -> Row:
             streamer = _streamer(mock.onboard_port, mock.onboard_remote,
                                  "--loss-action", str(loss_action))
             if _wait_line(streamer, "streamer climbed", 30.0):
-                gcs.poll(0.0)
-                gcs.wait_for(_is("ATTITUDE"), 1.0)
-                streamer.send_signal(signal.SIGKILL)
-                streamer.wait(timeout=10)
-                att = [m for m in gcs.poll(0.0) + gcs.inbox if _is("ATTITUDE")(m)]
-                t_kill = max(m.time_boot_ms for m in att)
-                left = gcs.wait_for(lambda m: _is("HEARTBEAT")(m)
-                                    and m.custom_mode != custom_mode(MAIN_OFFBOARD), 5.0)
-                t_left = gcs.wait_for(_is("ATTITUDE"), 1.0).time_boot_ms
+                left, t_kill, t_left = kill_and_time_offboard_exit(gcs, streamer)
                 if left is None:
                     happened = "STAYED IN OFFBOARD"
                 else:
@@ -486,15 +424,7 @@ def companion_kill9_row(companion_cmd: Sequence[str], kill_after_s: float = 8.0,
                 if gcs.wait_for(lambda m: _is("HEARTBEAT")(m)
                                 and m.custom_mode == custom_mode(MAIN_OFFBOARD), 60.0):
                     gcs.wait_for(lambda m: False, kill_after_s)
-                    gcs.poll(0.0)
-                    gcs.wait_for(_is("ATTITUDE"), 1.0)
-                    proc.send_signal(signal.SIGKILL)
-                    proc.wait(timeout=10)
-                    att = [m for m in gcs.poll(0.0) + gcs.inbox if _is("ATTITUDE")(m)]
-                    t_kill = max(m.time_boot_ms for m in att)
-                    left = gcs.wait_for(lambda m: _is("HEARTBEAT")(m)
-                                        and m.custom_mode != custom_mode(MAIN_OFFBOARD), 5.0)
-                    t_left = gcs.wait_for(_is("ATTITUDE"), 1.0).time_boot_ms
+                    left, t_kill, t_left = kill_and_time_offboard_exit(gcs, proc)
                     happened = (f"left OFFBOARD {t_left - t_kill} ms after the kill"
                                 if left is not None else "STAYED IN OFFBOARD")
         finally:
