@@ -58,10 +58,8 @@ BENCH = Path(__file__).resolve().parent
 if str(BENCH) not in sys.path:
     sys.path.insert(0, str(BENCH))
 
-from companion.app import RunRequest, run_flight  # noqa: E402
 from companion.config import Config, load_config, replace_section  # noqa: E402
 from companion.demo import DEMO_CONFIG, TARGET_NOISE_M, TARGET_RATE_HZ  # noqa: E402
-from companion.flight import FlightOptions  # noqa: E402
 from companion.tlog import scan_tlog  # noqa: E402
 
 LINK_57600_B_S = 5760.0  # 57 600 baud, 10 bits per byte (8N1), B/s
@@ -129,24 +127,16 @@ def mock_args(speed: float, seed: int, truth: Path, target_rate_hz: float) -> li
 
 def fly_companion(cfg: Config, duration_s: float, speed: float, seed: int, log_dir: Path,
                   stem: str, target_rate_hz: float = TARGET_RATE_HZ) -> Flight:
-    """``companion.demo.run_demo`` with a config object: start the mock, ``run_flight``, stop it."""
-    from sitl_mock.launch import start_mock
+    """``companion demo``'s flight (``companion.demo.run_demo``) with another config or rate."""
+    from companion.demo import run_demo
 
-    truth = log_dir / f"{stem}.truth.jsonl"
-    mock = start_mock(*mock_args(speed, seed, truth, target_rate_hz))
-    try:
-        req = RunRequest(f"udpin:127.0.0.1:{mock.onboard_remote}", cfg,
-                         FlightOptions(duration_s=duration_s, settle_s=cfg.simulation.settle_s),
-                         log_dir, verbose=False, log_stem=stem)
-        summary, ok = run_flight(req)
-    finally:
-        _, err = mock.stop()
-    counters = _counters(mock, err)
+    summary, ok = run_demo(duration_s, speed, log_dir, False, seed=seed, cfg=cfg,
+                           target_rate_hz=target_rate_hz, stem=stem)
     sidecar = summary.get("sidecar")
     t0, t1 = track_window(Path(sidecar)) if sidecar else (None, None)
     tlog = summary.get("tlog")
-    return Flight(bool(ok), str(summary.get("reason", "")), Path(tlog) if tlog else None, truth,
-                  t0, t1, counters,
+    return Flight(bool(ok), str(summary.get("reason", "")), Path(tlog) if tlog else None,
+                  Path(summary["truth"]), t0, t1, summary.get("mock_counters"),
                   {"sent_by_cause": summary.get("sent_by_cause"),
                    "companion_rmse_ep_m": summary.get("rmse_ep_m"),
                    "offboard_failsafes": summary.get("offboard_failsafes")})

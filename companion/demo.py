@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from companion.app import RunRequest, run_flight
-from companion.config import load_config
+from companion.config import Config, load_config
 from companion.flight import FlightOptions
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -24,18 +24,23 @@ TARGET_NOISE_M = 0.005
 
 
 def run_demo(duration_s: float, speed: float, log_dir: Path, verbose: bool,
-             seed: int = 1) -> tuple[dict[str, Any], bool]:
-    """Start the mock, fly, stop the mock; returns (summary, ok)."""
+             seed: int = 1, cfg: Config | None = None, target_rate_hz: float = TARGET_RATE_HZ,
+             stem: str | None = None) -> tuple[dict[str, Any], bool]:
+    """Start the mock, fly, stop the mock; returns (summary, ok).
+
+    ``cfg`` (default configs/mock_case2.toml), the target's report rate and the log stem are
+    parameters so that benchmarks/compare.py flies exactly this flight with other settings.
+    """
     from sitl_mock.launch import start_mock
 
     if not speed > 0:
         raise ValueError(f"--speed must be > 0, got {speed}")
-    cfg = load_config(DEMO_CONFIG)
-    stem = "demo-" + time.strftime("%Y%m%d-%H%M%S", time.gmtime())
+    cfg = load_config(DEMO_CONFIG) if cfg is None else cfg
+    stem = stem or "demo-" + time.strftime("%Y%m%d-%H%M%S", time.gmtime())
     log_dir.mkdir(parents=True, exist_ok=True)
     truth = log_dir / f"{stem}.truth.jsonl"
     mock = start_mock("--speed", f"{speed:g}", "--seed", str(seed), "--truth", str(truth),
-                      "--target-rate", f"{TARGET_RATE_HZ:g}", "--target-noise", f"{TARGET_NOISE_M:g}")
+                      "--target-rate", f"{target_rate_hz:g}", "--target-noise", f"{TARGET_NOISE_M:g}")
     try:
         req = RunRequest(f"udpin:127.0.0.1:{mock.onboard_remote}", cfg,
                          FlightOptions(duration_s=duration_s, settle_s=cfg.simulation.settle_s),
