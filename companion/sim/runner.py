@@ -161,10 +161,9 @@ def run(
             break
         if k + 1 < n:
             thrust_cmd, omega_cmd = out.thrust_n, out.omega_frd_rad_s
-            if delay_steps:
-                pending.append((thrust_cmd, omega_cmd))
-                thrust_cmd, omega_cmd = pending[0] if len(pending) > delay_steps else (
-                    pending[0][0] if k < delay_steps else thrust_cmd, (0.0, 0.0, 0.0))
+            if delay_steps:  # the vehicle gets the command of delay_steps ago (the first, held,
+                pending.append((thrust_cmd, omega_cmd))  # until that much time has passed)
+                thrust_cmd, omega_cmd = pending[0]
                 if len(pending) > delay_steps:
                     pending.pop(0)
             if rate_tau > 0.0:  # the vehicle's rate loop: first-order lag towards the command

@@ -87,3 +87,15 @@ def test_disturbance_estimate_follows_the_compound_disturbance():
     err = np.linalg.norm(res.d_hat_n[late] - res.d_true_n[late], axis=1)
     spread = np.linalg.norm(res.d_true_n[late] - res.d_true_n[late].mean(axis=0), axis=1)
     assert np.sqrt(np.mean(err ** 2)) < 0.3 * np.sqrt(np.mean(spread ** 2)) + 0.02
+
+
+def test_uplink_delay_reaches_the_vehicle_later_and_zero_delay_changes_nothing():
+    cfg = load_config("configs/paper_case2.toml")
+    base = run(cfg, seed=2, duration_s=2.0)
+    zero = run(cfg, seed=2, duration_s=2.0, uplink_delay_s=0.0)
+    late = run(cfg, seed=2, duration_s=2.0, uplink_delay_s=0.02)
+    np.testing.assert_array_equal(base.p_ned_m, zero.p_ned_m)
+    # for the first 20 ms the vehicle still flies the first command: same start, then it differs
+    np.testing.assert_array_equal(late.p_ned_m[:2], base.p_ned_m[:2])
+    assert not np.array_equal(late.p_ned_m, base.p_ned_m)
+    assert not late.diverged
