@@ -1,21 +1,27 @@
 """Issue 8: the event-triggered companion against the alternatives, on the same Case 2 flight.
 
     python benchmarks/compare.py [--duration S] [--speed N] [--seed N] [--json]
-                                 [--methods event,position_20,...] [--out DIR]
+                                 [--methods event,position_20,...] [--out DIR] [--config F]
 
 Every method flies the same flight against its own fresh mock PX4 (``sitl_mock``, same
 ``--seed``, the target's FOLLOW_TARGET reports at 20 Hz with 5 mm noise, ``--speed N``), one after
 the other in one run:
 
-* ``event``: the companion as ``companion demo`` flies it (configs/mock_case2.toml as is: rule
-  (36) with Table II's theta and y, plus our thrust term ``thrust_deviation_n = 0.5 N``);
-* ``event_paper``: the paper's rule (36) alone, ``thrust_deviation_n = 0`` (theta, y unchanged;
-  still the 0.5 s keep-alive PX4's COM_OF_LOSS_T needs and thrust held with the rates, since one
-  SET_ATTITUDE_TARGET carries both);
-* ``periodic_<hz>``: the same controller and reference conditioning, SET_ATTITUDE_TARGET every
+* ``event``: the companion with the link profile (configs/mock_case2_lowrate.toml, ``--config``):
+  rule (36) with Table II's theta and y = 0.3, our thrust term ``thrust_deviation_n = 0.5 N``,
+  0.75 x Table II's K_1 and a 0.7 Hz reference smoother (the loop's bandwidth and the report
+  noise, more than the threshold, set how often a held body rate must be refreshed:
+  benchmarks/link_profile.py);
+* ``event_flight``: what ``companion demo`` flies (configs/mock_case2.toml: Table II's gains);
+* ``event_paper``: Table II's gains and the paper's rule (36) alone, ``thrust_deviation_n = 0``
+  (still the 0.5 s keep-alive PX4's COM_OF_LOSS_T needs and thrust held with the rates, since
+  one SET_ATTITUDE_TARGET carries both);
+* ``periodic_<hz>``: ``event``'s controller and reference conditioning, SET_ATTITUDE_TARGET every
   1/hz s (``[trigger] transmit = "periodic"``).  The flight core steps once per
-  LOCAL_POSITION_NED (100 Hz), so a period rounds up to whole steps: 250 Hz is at most 100/s;
-  ``setpoints_per_s`` is what went on the wire.  ``periodic_20`` sends in step with the 20 Hz
+  LOCAL_POSITION_NED (100 Hz by default), so a period rounds up to whole steps; ``periodic_250``
+  therefore also asks for LOCAL_POSITION_NED and ATTITUDE_QUATERNION at 250 Hz
+  (``[flight] state_stream_hz``) and steps at 250 Hz; ``setpoints_per_s`` is what went on the
+  wire.  ``periodic_20`` sends in step with the 20 Hz
   target reports (both on the mock's clock); ``periodic_25`` (40 ms against 50 ms reports) walks
   through every phase of the reports, the de-phased neighbour.  ``periodic_20_drift`` streams
   20 Hz against reports at 19.5 Hz (the only change: ``--target-rate 19.5`` of its mock), so the
@@ -69,6 +75,7 @@ CLIENT_IDS = (1, 191)  # the companion and the baseline both send as system 1, c
 CLOCK_MSGIDS = (30, 31, 32)  # ATTITUDE, ATTITUDE_QUATERNION, LOCAL_POSITION_NED: time_boot_ms first
 SETTLE_S = 5.0  # metrics window starts this long after tracking began, s
 BASELINE = "position_20"
+LINK_CONFIG = ROOT / "configs" / "mock_case2_lowrate.toml"  # the link profile
 
 
 @dataclass(frozen=True)
@@ -78,6 +85,8 @@ class Method:
     name: str
     what: str
     trigger: dict[str, Any] | None = None  # replace_section(cfg, "trigger", **trigger); None: as is
+    flight: dict[str, Any] | None = None  # replace_section(cfg, "flight", **flight); None: as is
+    config: Path | None = None  # this config file instead of the run's base (--config)
     position_hz: float | None = None  # the position baseline at this rate instead of the companion
     velocity_ff: bool = False  # the position baseline also sends a velocity feed-forward
     target_rate_hz: float = TARGET_RATE_HZ
@@ -85,9 +94,11 @@ class Method:
 
 
 METHODS: tuple[Method, ...] = (
-    Method("event", "rule (36), Table II theta/y + thrust term 0.5 N (flight default)"),
-    Method("event_paper", "rule (36) alone (thrust_deviation_n = 0), keep-alive 0.5 s",
-           trigger={"thrust_deviation_n": 0.0}, extra=True),
+    Method("event", "link profile: rule (36) y = 0.3 + thrust term, 0.75 K_1, smoother 0.7 Hz"),
+    Method("event_flight", "the demo's flight config: Table II gains, rule (36) + thrust term 0.5 N",
+           config=DEMO_CONFIG, extra=True),
+    Method("event_paper", "Table II gains, rule (36) alone (no thrust term), keep-alive 0.5 s",
+           trigger={"thrust_deviation_n": 0.0}, config=DEMO_CONFIG, extra=True),
     Method("periodic_20", "periodic 20 Hz, in step with the 20 Hz reports",
            trigger={"transmit": "periodic", "periodic_hz": 20.0}),
     Method("periodic_20_drift", "periodic 20 Hz, reports at 19.5 Hz (phase drifts)",
@@ -96,8 +107,9 @@ METHODS: tuple[Method, ...] = (
            trigger={"transmit": "periodic", "periodic_hz": 25.0}, extra=True),
     Method("periodic_50", "periodic 50 Hz",
            trigger={"transmit": "periodic", "periodic_hz": 50.0}),
-    Method("periodic_250", "periodic 250 Hz asked (one step = 10 ms: <= 100/s)",
-           trigger={"transmit": "periodic", "periodic_hz": 250.0}),
+    Method("periodic_250", "periodic 250 Hz, state streams (and so control steps) at 250 Hz",
+           trigger={"transmit": "periodic", "periodic_hz": 250.0},
+           flight={"state_stream_hz": 250.0}),
     Method(BASELINE, "SET_POSITION_TARGET_LOCAL_NED of the reports, 20 Hz, PX4 cascade",
            position_hz=20.0),
     Method("position_ff_20", "position_20 + velocity feed-forward (quadratic fit, 0.5 s of reports)",
@@ -266,6 +278,7 @@ def metrics(f: Flight, offset_ned_m: tuple[float, float, float]) -> dict[str, An
 
 def run_method(m: Method, base: Config, duration_s: float, speed: float, seed: int,
                log_dir: Path) -> dict[str, Any]:
+    base = load_config(m.config) if m.config is not None else base
     stem = f"{m.name}-{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}"
     offset = tuple(float(x) for x in base.flight.reference_offset_ned_m)
     assert len(offset) == 3
@@ -277,6 +290,7 @@ def run_method(m: Method, base: Config, duration_s: float, speed: float, seed: i
                              float(base.flight.takeoff_altitude_m), m.velocity_ff)
         else:
             cfg = replace_section(base, "trigger", **m.trigger) if m.trigger else base
+            cfg = replace_section(cfg, "flight", **m.flight) if m.flight else cfg
             f = fly_companion(cfg, duration_s, speed, seed, log_dir, stem, m.target_rate_hz)
         row = metrics(f, off3)
         row.update(f.notes)
@@ -364,6 +378,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--methods", default="",
                     help="comma-separated subset of: " + ", ".join(m.name for m in METHODS))
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "compare", help="logs go here")
+    ap.add_argument("--config", type=Path, default=LINK_CONFIG,
+                    help="the companion's config for event and periodic_* (default: the link profile)")
     args = ap.parse_args(argv)
     if not args.speed > 0 or not args.duration > SETTLE_S:
         ap.error(f"need --speed > 0 and --duration > {SETTLE_S:g} s")
@@ -373,7 +389,7 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         ap.error(f"unknown methods {unknown}; known: {list(known)}")
     methods = [known[w] for w in wanted] if wanted else list(METHODS)
-    base = load_config(DEMO_CONFIG)
+    base = load_config(args.config)
     log_dir = args.out / time.strftime("%Y%m%d-%H%M%S", time.gmtime())
     log_dir.mkdir(parents=True, exist_ok=True)
     results: dict[str, dict[str, Any]] = {}
@@ -385,7 +401,7 @@ def main(argv: list[str] | None = None) -> int:
     doc = {**results, "headline": head,
            "run": {"duration_s": args.duration, "speed": args.speed, "seed": args.seed,
                    "target_rate_hz": TARGET_RATE_HZ, "target_noise_m": TARGET_NOISE_M,
-                   "config": str(DEMO_CONFIG.relative_to(ROOT)), "settle_s": SETTLE_S,
+                   "config": str(args.config), "settle_s": SETTLE_S,
                    "link_57600_b_s": LINK_57600_B_S, "log_dir": str(log_dir),
                    "command": " ".join([Path(sys.argv[0]).name, *(argv if argv is not None else sys.argv[1:])])}}
     (log_dir / "compare.json").write_text(json.dumps(doc, indent=1), encoding="utf-8")

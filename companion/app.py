@@ -53,7 +53,7 @@ from companion.io.udp import UdpLink, UdpOpenError, open_udp, parse_udp_url
 from companion.link import events as ev
 from companion.link.codec import signing_timestamp_10us
 from companion.link.session import OffboardSession, SessionConfig
-from companion.link.session_config import DEFAULT_STREAMS_US
+from companion.link.session_config import DEFAULT_STREAMS_US, FAST_STREAMS
 from companion.recorder import FlightRecorder, open_recorder_in
 
 TICK_S = 0.01  # session timers run at least this often (wall time), s
@@ -352,8 +352,10 @@ UNUSED_STREAMS_US: tuple[tuple[int, int], ...] = ((30, -1), (33, -1), (105, -1))
 def session_config(cfg: Config) -> SessionConfig:
     """The session for this config: PX4 ids, the target's system id, streams, the rate limit."""
     lim = cfg.limits.rate_max_rad_s
+    fast_us = round(1e6 / cfg.flight.state_stream_hz)
+    streams = tuple((m, fast_us if m in FAST_STREAMS else us) for m, us in DEFAULT_STREAMS_US)
     return SessionConfig(target_sysid=cfg.flight.target_sysid,
-                         streams_us=DEFAULT_STREAMS_US + UNUSED_STREAMS_US,
+                         streams_us=streams + UNUSED_STREAMS_US,
                          max_rate_rad_s=lim if lim > 0 else ev.MAX_RATE_RAD_S)
 
 

@@ -166,6 +166,9 @@ class FlightConfig:
     connect_timeout_s: float = _spec(positive=True)  # no autopilot heartbeat within this: error
     entry_stream_s: float = _spec(positive=True)  # setpoints streamed before DO_SET_MODE OFFBOARD
     land_timeout_s: float = _spec(positive=True)  # wait this long for the disarm after LAND
+    # LOCAL_POSITION_NED and ATTITUDE_QUATERNION requested at this rate; the flight core steps
+    # once per LOCAL_POSITION_NED, so this is also the control rate, Hz
+    state_stream_hz: float = _spec(positive=True)
 
 
 @dataclass(frozen=True, slots=True)
@@ -294,15 +297,23 @@ def _check_cross(cfg: Config) -> None:
         )
     if cfg.flight.dt_min_s >= cfg.flight.dt_max_s:
         raise ConfigError(f"{src}: 'flight.dt_min_s' must be below 'flight.dt_max_s'")
+    if not 1.0 / cfg.flight.dt_max_s <= cfg.flight.state_stream_hz <= 1.0 / cfg.flight.dt_min_s:
+        raise ConfigError(
+            f"{src}: 'flight.state_stream_hz' must lie in [1 / dt_max_s, 1 / dt_min_s], "
+            f"got {cfg.flight.state_stream_hz:g} Hz"
+        )
     if not 0 < cfg.flight.target_sysid < 256:
         raise ConfigError(f"{src}: 'flight.target_sysid' must be a MAVLink system id 1..255")
     if cfg.reference.z_sign not in (1.0, -1.0):
         raise ConfigError(f"{src}: 'reference.z_sign' must be 1 or -1, got {cfg.reference.z_sign}")
 
 
-def load_config(path: str | Path) -> Config:
-    """Load a TOML config file; raises ``ConfigError`` naming the file and key on any problem."""
-    path = Path(path)
+def _read_toml(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """The TOML table of ``path``, with ``extends = "other.toml"`` resolved.
+
+    A file that extends another (path relative to the file) states only what differs: its
+    sections' keys replace the base's, key by key; bases may extend further bases.
+    """
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
@@ -311,7 +322,27 @@ def load_config(path: str | Path) -> Config:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML ({exc})") from None
-    return config_from_dict(data, source=str(path))
+    base_name = data.pop("extends", None)
+    if base_name is None:
+        return data
+    if not isinstance(base_name, str):
+        raise ConfigError(f"{path}: 'extends' must be a file name (a string)")
+    base_path = (path.parent / base_name).resolve()
+    if base_path in chain or base_path == path.resolve():
+        raise ConfigError(f"{path}: 'extends' makes a cycle through {base_path}")
+    merged = _read_toml(base_path, chain + (path.resolve(),))
+    for section, table in data.items():
+        if isinstance(table, dict) and isinstance(merged.get(section), dict):
+            merged[section] = {**merged[section], **table}
+        else:
+            merged[section] = table
+    return merged
+
+
+def load_config(path: str | Path) -> Config:
+    """Load a TOML config file; raises ``ConfigError`` naming the file and key on any problem."""
+    path = Path(path)
+    return config_from_dict(_read_toml(path), source=str(path))
 
 
 def replace_section(cfg: Config, section: str, **changes: Any) -> Config:

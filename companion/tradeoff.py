@@ -8,7 +8,10 @@ on the same flight as reference points.  The paper's own parameters are marked.
 A grid is given as ``--grid KEY=V1,V2,...`` (repeatable); keys:
 
     y, theta_scale (multiplies the config's theta), max_silence_s, thrust_deviation_n,
-    ref_rate, ref_noise, conditioning (none | kalman)
+    k1_scale, k2_scale (multiply the config's K_1, K_2 of (19), (33): the position loop's
+    bandwidth, which sets how often a held body rate goes stale), smoother_hz (the reference
+    smoother's bandwidth), dt_s (the control and trigger-check period: 0.01 is what
+    ``companion run`` does on 100 Hz telemetry), ref_rate, ref_noise, conditioning (none | kalman)
 """
 
 from __future__ import annotations
@@ -23,8 +26,8 @@ from typing import Any, Iterable
 
 from companion.config import Config, ConfigError, load_config, replace_section
 
-GRID_KEYS = ("y", "theta_scale", "max_silence_s", "thrust_deviation_n", "ref_rate", "ref_noise",
-             "conditioning")
+GRID_KEYS = ("y", "theta_scale", "max_silence_s", "thrust_deviation_n", "k1_scale", "k2_scale",
+             "smoother_hz", "dt_s", "ref_rate", "ref_noise", "conditioning")
 DEFAULT_GRID = {"y": ["0.3", "0.8", "1.3", "3", "10", "30"], "thrust_deviation_n": ["0.2", "0.5"]}
 BASELINE_HZ = (10.0, 15.0, 20.0, 50.0, 250.0)  # 20 = MAVSDK offboard default; 10-15 show where periodic gets unstable
 
@@ -58,6 +61,14 @@ def _apply(cfg: Config, overrides: tuple[tuple[str, Any], ...]) -> Config:
         if key == "theta_scale":
             th = tuple(float(value) * x for x in cfg.trigger.theta)
             cfg = replace_section(cfg, "trigger", theta=th)
+        elif key in ("k1_scale", "k2_scale"):
+            name = "k1_1_s" if key == "k1_scale" else "k2_kg_s"
+            gains = tuple(float(value) * x for x in getattr(cfg.gains, name))
+            cfg = replace_section(cfg, "gains", **{name: gains})
+        elif key == "smoother_hz":
+            cfg = replace_section(cfg, "conditioning", smoother_hz=float(value))
+        elif key == "dt_s":
+            cfg = replace_section(cfg, "simulation", dt_s=float(value))
         elif key in ("y", "max_silence_s", "thrust_deviation_n"):
             cfg = replace_section(cfg, "trigger", **{key: float(value)})
         elif key == "conditioning":

@@ -2,11 +2,12 @@
 
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
-from companion.config import ConfigError, load_config
+from companion.config import ConfigError, load_config, replace_section
 
 CASE2 = Path("configs/paper_case2.toml").read_text()
 
@@ -64,3 +65,48 @@ def test_cli_reports_a_bad_config_in_one_line_and_exits_2(tmp_path):
     assert proc.returncode == 2
     assert "gains.k_r" in proc.stderr and "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_a_config_that_extends_another_changes_only_what_it_states(tmp_path):
+    (tmp_path / "base.toml").write_text(CASE2)
+    (tmp_path / "sub").mkdir()
+    child = tmp_path / "sub" / "child.toml"
+    child.write_text('extends = "../base.toml"\n[gains]\nk_r = 6.0\n')
+    base, cfg = load_config(tmp_path / "base.toml"), load_config(child)
+    assert cfg.gains.k_r == 6.0
+    assert cfg.gains.k1_1_s == base.gains.k1_1_s and cfg.trigger == base.trigger
+    # and a mistake in the child is still named with the child's path
+    child.write_text('extends = "../base.toml"\n[gains]\nk_r = -6.0\n')
+    with pytest.raises(ConfigError, match=r"child\.toml.*gains\.k_r"):
+        load_config(child)
+
+
+def test_extends_refuses_cycles_missing_bases_and_non_strings(tmp_path):
+    (tmp_path / "a.toml").write_text('extends = "b.toml"\n')
+    (tmp_path / "b.toml").write_text('extends = "a.toml"\n')
+    with pytest.raises(ConfigError, match="cycle"):
+        load_config(tmp_path / "a.toml")
+    (tmp_path / "c.toml").write_text('extends = "nope.toml"\n')
+    with pytest.raises(ConfigError, match="cannot read"):
+        load_config(tmp_path / "c.toml")
+    (tmp_path / "d.toml").write_text("extends = 3\n")
+    with pytest.raises(ConfigError, match="extends"):
+        load_config(tmp_path / "d.toml")
+
+
+def test_the_link_profile_changes_only_k1_y_and_the_smoother():
+    flight = load_config("configs/mock_case2.toml")
+    link = load_config("configs/mock_case2_lowrate.toml")
+    assert link.gains.k1_1_s == tuple(0.75 * k for k in flight.gains.k1_1_s)
+    assert (link.trigger.y, link.conditioning.smoother_hz) == (0.3, 0.7)
+    same = replace_section(link, "gains", k1_1_s=flight.gains.k1_1_s)
+    same = replace_section(same, "trigger", y=flight.trigger.y)
+    same = replace_section(same, "conditioning", smoother_hz=flight.conditioning.smoother_hz)
+    assert replace(same, source=flight.source) == flight
+
+
+@pytest.mark.parametrize("hz", [10.0, 5000.0])
+def test_a_state_stream_rate_outside_the_dt_clamp_is_refused(tmp_path, hz):
+    src = CASE2.replace("state_stream_hz = 100.0", f"state_stream_hz = {hz}")
+    with pytest.raises(ConfigError, match="flight.state_stream_hz"):
+        load_config(_write(tmp_path, src))

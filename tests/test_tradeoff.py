@@ -44,3 +44,14 @@ def test_dask_local_cluster_gives_the_same_results_as_local_processes(tmp_path):
                                   dashboard_address=None) as cluster:
         remote = sweep_dask(specs, cluster)
     assert remote == local
+
+
+def test_gain_scales_multiply_the_configs_position_gains():
+    from companion.config import load_config
+    from companion.tradeoff import _apply
+
+    base = load_config("configs/mock_case2.toml")
+    cfg = _apply(base, (("k1_scale", "0.5"), ("k2_scale", "2")))
+    assert cfg.gains.k1_1_s == tuple(0.5 * k for k in base.gains.k1_1_s)
+    assert cfg.gains.k2_kg_s == tuple(2.0 * k for k in base.gains.k2_kg_s)
+    assert cfg.gains.k_r == base.gains.k_r and cfg.trigger == base.trigger

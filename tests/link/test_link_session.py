@@ -432,3 +432,23 @@ def test_signed_session_signs_everything_and_ignores_unsigned_telemetry() -> Non
     session.tick(0.2)
     sent = session.datagrams_to_send()
     assert sent and all(px4.rx.decode(o.data).frames[0].signed for o in sent)
+
+
+@pytest.mark.parametrize("hz, interval_us", [(100.0, 10_000), (250.0, 4_000)])
+def test_the_configs_state_stream_rate_is_what_the_session_requests(hz, interval_us) -> None:
+    from companion.app import session_config
+    from companion.config import load_config, replace_section
+
+    cfg = replace_section(load_config("configs/mock_case2.toml"), "flight", state_stream_hz=hz)
+    session, px4 = OffboardSession(session_config(cfg)), FakePx4()
+    session.tick(0.0)
+    session.receive_datagram(px4.heartbeat(), 0.1)
+    requested = {}
+    for _ in range(12):
+        sent = [m for m in px4.decode_sent(session) if m.get_type() == "COMMAND_LONG"]
+        if not sent:
+            break
+        requested[int(sent[0].param1)] = sent[0].param2
+        session.receive_datagram(px4.ack(511), 0.2)
+    assert requested[32] == requested[31] == interval_us  # LOCAL_POSITION_NED, ATTITUDE_QUATERNION
+    assert requested[30] == -1  # ATTITUDE, unused, switched off
