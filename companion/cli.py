@@ -93,6 +93,9 @@ def _add_demo(sub: Any) -> None:
     p.add_argument("--log", type=Path, default=Path("flights"), help="log directory")
     p.add_argument("--json", action="store_true", help="print one JSON object at the end")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.add_argument("--config", type=Path, default=None,
+                   help="companion config (default configs/mock_case2.toml; "
+                        "configs/mock_case2_lowrate.toml is the link profile)")
 
 
 def _add_tradeoff(sub: Any) -> None:
@@ -278,15 +281,17 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     if not args.duration > 0:
         raise ConfigError(f"--duration must be > 0, got {args.duration}")
+    cfg = load_config(args.config) if args.config is not None else None
     try:
-        summary, ok = run_demo(args.duration, args.speed, args.log, not args.quiet, args.seed)
+        summary, ok = run_demo(args.duration, args.speed, args.log, not args.quiet, args.seed,
+                               cfg=cfg)
     except RunError as exc:
         print(f"companion demo: error: {exc}", file=sys.stderr)
         return 1
     if args.json:
         print(json.dumps(summary))
     else:
-        _print_flight(summary, "companion demo: mock PX4, Case 2")
+        _print_flight(summary, f"companion demo: mock PX4, Case 2 ({cfg.source if cfg else 'configs/mock_case2.toml'})")
         print_link_budget(summary)
     return 0 if ok else 1
 
