@@ -44,26 +44,46 @@ BENCHMARKS = [
 ]
 
 
+def replace_sections(text: str, sections: dict[str, list[str]]) -> str:
+    """``text`` with each "## title" section replaced by the new one (appended if absent)."""
+    out: list[str] = []
+    done: set[str] = set()
+    skipping = False
+    for line in text.splitlines():
+        if line.startswith("## "):
+            title = line[3:]
+            skipping = title in sections
+            if skipping:
+                out += sections[title]
+                done.add(title)
+                continue
+        if not skipping:
+            out.append(line)
+    for title, sec in sections.items():
+        if title not in done:
+            out += ([""] if out and out[-1] else []) + sec
+    return "\n".join(out) + "\n"
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="fewer seeds where a script takes them")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "RESULTS.md")
-    ap.add_argument("--only", help="run only the benchmarks whose script path contains this")
-    ap.add_argument("--append", action="store_true", help="append to --out instead of rewriting")
+    ap.add_argument("--only", help="run only the benchmarks whose script path contains this, and "
+                                   "replace their sections of --out in place (others kept)")
     args = ap.parse_args()
     parts = ["# Benchmark results", "",
              f"Written by `python benchmarks/results.py` on {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}.",
              f"Machine: {machine()}.", "",
              "Every block below is the verbatim output of the command above it.", ""]
     failed = 0
-    if args.append:
-        parts = []
+    sections: dict[str, list[str]] = {}
     for title, cmd, quick in BENCHMARKS:
         if args.only and args.only not in cmd[0]:
             continue
         script = ROOT / cmd[0]
         if not script.exists():
-            parts += [f"## {title}", "", f"`{' '.join(cmd)}`: not present in this checkout.", ""]
+            sections[title] = [f"## {title}", "", f"`{' '.join(cmd)}`: not present in this checkout.", ""]
             continue
         argv = [sys.executable, *cmd] + (quick if args.quick else [])
         shown = "python " + " ".join(argv[1:])
@@ -74,11 +94,12 @@ def main() -> int:
         out = proc.stdout.strip() or proc.stderr.strip()
         status = "" if proc.returncode == 0 else f" (exit code {proc.returncode})"
         failed += proc.returncode != 0
-        parts += [f"## {title}", "", f"`{shown}` ({wall:.0f} s wall{status})", "", "```",
-                  out, "```", ""]
-    text = "\n".join(parts)
-    if args.append and args.out.exists():
-        text = args.out.read_text(encoding="utf-8").rstrip("\n") + "\n\n" + text
+        sections[title] = [f"## {title}", "", f"`{shown}` ({wall:.0f} s wall{status})", "",
+                           "```", out, "```", ""]
+    if args.only and args.out.exists():
+        text = replace_sections(args.out.read_text(encoding="utf-8"), sections)
+    else:
+        text = "\n".join(parts + [line for sec in sections.values() for line in sec])
     args.out.write_text(text, encoding="utf-8")
     print(args.out)
     return 1 if failed else 0

@@ -16,8 +16,8 @@ busy port, no autopilot) are :class:`RunError` / ValueError with a one-line mess
 Faults the edge handles (issue 7): with ``RunRequest.signing_key`` every frame sent is MAVLink 2
 signed (the codec's signing clock is moved from the wall clock before each batch, 10 us units) and
 with ``require_signed_telemetry`` unsigned frames are dropped and counted by the codec; a heartbeat
-timeout while the autopilot's state stream still flows is a lossy link, not a lost autopilot
-(counted as ``heartbeat_gaps``, not fed to the core); after an unplanned end the edge listens a
+timeout while the autopilot's state stream still flows is a lossy link, not a lost autopilot (the
+session decides so and warns ``heartbeat_gap``, counted here as ``heartbeat_gaps``); after an unplanned end the edge listens a
 moment longer (sending nothing) to tell a restarted autopilot (time_boot_ms started over) apart.
 """
 
@@ -121,7 +121,6 @@ async def fly(
     t0 = loop.time()
     seq = 0
     stop_sent = False
-    last_state_s: float | None = None  # loop time of the newest state sample from the autopilot
     # the autopilot link is read directly (one wake-up per datagram); a reference link, if any,
     # through a reader task into a deque that the loop drains (target reports are timestamped)
     ref_pending: deque[Any] = deque()
@@ -221,21 +220,11 @@ async def fly(
                     continue
                 if isinstance(event, ev.AutopilotRebooted):
                     stats.autopilot_rebooted = True
-                elif isinstance(event, (ev.LocalPosition, ev.AttitudeQuaternion)):
-                    last_state_s = now
-                elif isinstance(event, ev.AutopilotLost) and last_state_s is not None and \
-                        now - last_state_s < session.config.heartbeat_timeout_s:
-                    # heartbeats lost on a lossy link (1 Hz: three in a row), but the autopilot's
-                    # 100 Hz state stream still arrives: not an autopilot loss; the session
-                    # reconnects on the next heartbeat.  Ending here would stop the setpoints
-                    # and cause the very failsafe it fears.
-                    stats.heartbeat_gaps += 1
-                    recorder.record_event("link_warning", warning="heartbeat_gap",
-                                          count=stats.heartbeat_gaps)
-                    continue
                 if is_flight_input(event):
                     feed(event, t_rx if data is not None and not is_ref else None)
                 elif isinstance(event, ev.LinkWarning):
+                    if event.kind == "heartbeat_gap":
+                        stats.heartbeat_gaps += event.count
                     recorder.record_event("link_warning", warning=event.kind, count=event.count)
             if stop.is_set() and not stop_sent:
                 stop_sent = True

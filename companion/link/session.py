@@ -72,6 +72,7 @@ class OffboardSession:
         self._t0_s: float | None = None
         self._next_heartbeat_s: float | None = None
         self._last_autopilot_hb_s: float | None = None
+        self._heartbeat_gap = False  # heartbeats overdue while the state stream flows
         self._connected = False
         self._heard_once = False
         self._mode: str | None = None
@@ -123,8 +124,16 @@ class OffboardSession:
             and self._last_autopilot_hb_s is not None
             and now_s - self._last_autopilot_hb_s > cfg.heartbeat_timeout_s
         ):
-            self._connected = False
-            self._events.append(ev.AutopilotLost(now_s - self._last_autopilot_hb_s))
+            if now_s - self._last_state_s() < cfg.heartbeat_timeout_s:
+                # heartbeats lost on a lossy link (1 Hz: three in a row) while the autopilot's
+                # 100 Hz state stream still arrives: not a loss.  Declaring one would stop the
+                # setpoints and cause the very failsafe it fears; counted once per gap.
+                if not self._heartbeat_gap:
+                    self._heartbeat_gap = True
+                    self._reject("heartbeat_gap")
+            else:
+                self._connected = False
+                self._events.append(ev.AutopilotLost(now_s - self._last_autopilot_hb_s))
         self._command_results(self._commands.tick(now_s))
         self._check_streams(now_s)
         self._flush_warnings(now_s)
@@ -276,6 +285,10 @@ class OffboardSession:
             self._counts[kind] = self._counts.get(kind, 0) + 1
         self._warn_pending[kind] = self._warn_pending.get(kind, 0) + 1
 
+    def _last_state_s(self) -> float:
+        """When the newest LOCAL_POSITION_NED or ATTITUDE_QUATERNION of the autopilot arrived."""
+        return max((self._stream_seen_s.get(m, -math.inf) for m in FAST_STREAMS), default=-math.inf)
+
     def _flush_warnings(self, now_s: float) -> None:
         period = self.config.warning_period_s
         for kind in list(self._warn_pending):
@@ -408,6 +421,7 @@ class OffboardSession:
             self._events.append(ev.AutopilotConnected(self._ap_sysid or 0, cfg.autopilot_compid))
             self._request_streams(now_s)
         self._last_autopilot_hb_s = now_s
+        self._heartbeat_gap = False
         hb = tm.heartbeat_event(msg, self._ap_sysid or 0, cfg.autopilot_compid)
         self._events.append(hb)
         if hb.mode_name != self._mode:

@@ -84,6 +84,28 @@ def test_autopilot_lost_after_heartbeat_timeout() -> None:
     assert lost.silence_s > 3.0 and not session.connected
 
 
+def test_missing_heartbeats_while_state_flows_are_a_gap_not_a_loss() -> None:
+    """A lossy link drops three 1 Hz heartbeats in a row while the 100 Hz state still arrives:
+    a warning, once per gap, and the session stays connected; silence of both is a loss."""
+    session, px4 = connected_session()
+    for k in range(1, 501):  # 0.01 .. 5.0 s: state at 100 Hz, no heartbeat after t = 0.01
+        session.receive_datagram(px4.local_position(10 * k), 0.01 + 0.01 * k)
+        session.tick(0.01 + 0.01 * k)
+    events = session.events()
+    assert not of_type(events, ev.AutopilotLost) and session.connected
+    gaps = [w for w in of_type(events, ev.LinkWarning) if w.kind == "heartbeat_gap"]
+    assert sum(w.count for w in gaps) == 1
+    session.receive_datagram(px4.heartbeat(), 5.1)  # the gap ends...
+    for k in range(1, 400):  # ...and a second one begins (state still flowing)
+        session.receive_datagram(px4.local_position(5100 + 10 * k), 5.1 + 0.01 * k)
+        session.tick(5.1 + 0.01 * k)
+    gaps = [w for w in of_type(session.events(), ev.LinkWarning) if w.kind == "heartbeat_gap"]
+    assert sum(w.count for w in gaps) == 1
+    session.tick(12.5)  # state silent too (since 9.09 s), for longer than the timeout: lost
+    (lost,) = of_type(session.events(), ev.AutopilotLost)
+    assert not session.connected
+
+
 # ---------------------------------------------------------------- streams
 def test_streams_are_requested_one_at_a_time_after_the_heartbeat() -> None:
     session, px4 = OffboardSession(), FakePx4()
