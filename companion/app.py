@@ -17,8 +17,9 @@ Faults the edge handles (issue 7): with ``RunRequest.signing_key`` every frame s
 signed (the codec's signing clock is moved from the wall clock before each batch, 10 us units) and
 with ``require_signed_telemetry`` unsigned frames are dropped and counted by the codec; a heartbeat
 timeout while the autopilot's state stream still flows is a lossy link, not a lost autopilot (the
-session decides so and warns ``heartbeat_gap``, counted here as ``heartbeat_gaps``); after an unplanned end the edge listens a
-moment longer (sending nothing) to tell a restarted autopilot (time_boot_ms started over) apart.
+session decides so and warns ``heartbeat_gap``, summed here as ``heartbeat_gaps``); after an
+unplanned end the edge listens a moment longer (sending nothing) to tell a restarted autopilot
+(time_boot_ms started over) apart.
 """
 
 from __future__ import annotations

@@ -291,7 +291,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary))
     else:
-        _print_flight(summary, f"companion demo: mock PX4, Case 2 ({cfg.source if cfg else 'configs/mock_case2.toml'})")
+        source = cfg.source if cfg is not None else "configs/mock_case2.toml"
+        _print_flight(summary, f"companion demo: mock PX4, Case 2 ({source})")
         print_link_budget(summary)
     return 0 if ok else 1
 
