@@ -21,7 +21,6 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -44,8 +43,9 @@ def timed_point(spec: RunSpec) -> float:
     return time.perf_counter() - t0
 
 
-def per_task_s(specs: list[RunSpec], LocalCluster: Any, n: int) -> float:
-    from distributed import Client
+def per_task_s(specs: list[RunSpec], n: int) -> float:
+    """Mean of ``timed_point`` over ``specs`` on a fresh ``n``-worker LocalCluster."""
+    from distributed import Client, LocalCluster
 
     with LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                       dashboard_address=None) as cluster, Client(cluster) as client:
@@ -96,7 +96,7 @@ def main() -> int:
         probe = specs_for(str(cfg), args.probe)
         timed_point(probe[0])
         in_main = statistics.mean(timed_point(sp) for sp in probe)
-        inside = {n: per_task_s(probe, LocalCluster, n) for n in (1, 2)}
+        inside = {n: per_task_s(probe, n) for n in (1, 2)}
     print(f"one run timed inside the task, mean of {args.probe}: plain process {in_main:.3f} s; "
           f"in the 1-worker cluster {inside[1]:.3f} s; in the 2-worker cluster {inside[2]:.3f} s")
     print(f"results identical (local, 1 worker, 2 workers): {same}")

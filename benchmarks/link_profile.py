@@ -58,7 +58,7 @@ def main() -> int:
         rate, rmse = r["setpoints_per_s"], r["rmse_ep_m"]
         front = "*" if rmse < best_rmse else ""
         best_rmse = min(best_rmse, rmse)
-        name = {**{k: r[k] for k in GRID}}
+        name = {k: r[k] for k in GRID}
         mark = (" (link profile)" if name == PROFILE else
                 " (flight default)" if name == FLIGHT_DEFAULT else "")
         print(f"| {r['y']} | {r['k1_scale']} | {r['smoother_hz']}{mark} | {rmse:.4f}{front} | "

@@ -3,9 +3,9 @@ optimizing), with l = 9 and l = 81 fuzzy rules.
 
     pip install pyinstrument && python benchmarks/profile_step.py [--duration 20] [--rules 9 81]
 
-For each rule count: the share of the wall time in the controller step, the plant, the trigger,
-the fuzzy system and the recording, read from pyinstrument's call tree (self + children of the
-named functions), then the top of the tree as pyinstrument prints it.
+For each rule count: the share of the wall time in the controller step (and the fuzzy system
+inside it), the plant and the reference, read from pyinstrument's call tree (self + children of
+the named functions), then the top of the tree as pyinstrument prints it.
 """
 
 from __future__ import annotations
@@ -20,13 +20,14 @@ sys.path.insert(0, str(ROOT))
 from companion.config import load_config, replace_section  # noqa: E402
 from companion.sim.runner import run  # noqa: E402
 
-# (label, file suffix, function name) of the frames whose inclusive time is reported
+# (label, file suffix, function name) of the frames whose inclusive time is reported; the
+# observer (20) is not listed: the fused controller step integrates it inline (its cost is in
+# the step's own time), so observer.py only builds the discretisation, once per dt
 PARTS = (
     ("controller step", "companion/core/controller.py", "step"),
     ("  fuzzy basis + adaptive law", "companion/core/fuzzy.py", None),
-    ("  observer (20)", "companion/core/observer.py", None),
     ("plant (sitl_mock/dynamics.py)", "sitl_mock/dynamics.py", None),
-    ("reference reports + conditioning", "companion/core/conditioning.py", None),
+    ("reference (companion/sim/reference.py)", "companion/sim/reference.py", None),
 )
 
 

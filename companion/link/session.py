@@ -55,6 +55,7 @@ from companion.link.session_config import (
     SessionConfig,
 )
 from companion.link.setpoint import attitude_target_message, check_setpoint
+from companion.link.vehicle_state import VehicleState
 
 __all__ = ["OffboardSession", "OutgoingDatagram", "ReceiveResult", "SessionConfig"]
 
@@ -75,12 +76,7 @@ class OffboardSession:
         self._heartbeat_gap = False  # heartbeats overdue while the state stream flows
         self._connected = False
         self._heard_once = False
-        self._mode: str | None = None
-        self._armed: bool | None = None
-        self._landed_state: int | None = None
-        self._home: ev.HomePosition | None = None
-        self._gps_origin: ev.GeoPoint | None = None
-        self._plane: LocalTangentPlane | None = None
+        self.vehicle = VehicleState()  # mode, armed, landed state, home, local plane
         self._clock = tm.SampleClock(cfg.reboot_threshold_ms)
         self._reboot_latched = False
         self._commands = Commander(
@@ -228,15 +224,15 @@ class OffboardSession:
 
     @property
     def armed(self) -> bool | None:
-        return self._armed
+        return self.vehicle.armed
 
     @property
     def mode(self) -> str | None:
-        return self._mode
+        return self.vehicle.mode
 
     @property
     def landed_state(self) -> int | None:
-        return self._landed_state
+        return self.vehicle.landed_state
 
     @property
     def reboot_latched(self) -> bool:
@@ -245,7 +241,7 @@ class OffboardSession:
     @property
     def local_plane(self) -> LocalTangentPlane | None:
         """Tangent plane of the vehicle's local NED origin, once known."""
-        return self._plane
+        return self.vehicle.plane
 
     def pending_commands(self, command: int) -> int:
         return self._commands.pending(command)
@@ -424,12 +420,7 @@ class OffboardSession:
         self._heartbeat_gap = False
         hb = tm.heartbeat_event(msg, self._ap_sysid or 0, cfg.autopilot_compid)
         self._events.append(hb)
-        if hb.mode_name != self._mode:
-            self._events.append(ev.ModeChanged(self._mode, hb.mode_name, hb.main_mode, hb.sub_mode))
-            self._mode = hb.mode_name
-        if hb.armed != self._armed:
-            self._armed = hb.armed
-            self._events.append(ev.ArmedChanged(hb.armed))
+        self._events.extend(self.vehicle.on_heartbeat(hb))
 
     def _on_local_position(self, msg: Any, now_s: float) -> None:
         self._reboot_check(int(msg.time_boot_ms))
@@ -453,40 +444,24 @@ class OffboardSession:
             self._command_results(self._commands.on_ack(command, result, now_s))
 
     def _on_extended_sys_state(self, msg: Any, now_s: float) -> None:
-        state = int(msg.landed_state)
-        if state != self._landed_state:
-            self._landed_state = state
-            self._events.append(tm.landed_state_event(state))
+        self._events.extend(self.vehicle.on_extended_sys_state(msg))
 
     def _on_gps_origin(self, msg: Any, now_s: float) -> None:
-        try:
-            origin = tm.geo_point(msg)
-        except ValueError:
-            self._reject("invalid_gps_origin")
-            return
-        if origin != self._gps_origin:
-            self._gps_origin = origin
-            self._plane = LocalTangentPlane.at(origin)
-            self._events.append(ev.GpsOrigin(origin))
+        self._vehicle_update(self.vehicle.on_gps_origin, msg, "invalid_gps_origin")
 
     def _on_home(self, msg: Any, now_s: float) -> None:
+        self._vehicle_update(self.vehicle.on_home, msg, "invalid_home_position")
+
+    def _vehicle_update(self, update: Callable[[Any], list[ev.Event]], msg: Any, bad: str) -> None:
         try:
-            home = tm.home_event(msg)
-            origin = tm.origin_from_home(home) if self._gps_origin is None else None
+            self._events.extend(update(msg))
         except ValueError:
-            self._reject("invalid_home_position")
-            return
-        if home == self._home:
-            return
-        self._home = home
-        self._events.append(home)
-        if origin is not None:  # no GPS_GLOBAL_ORIGIN yet: home defines the local frame
-            self._plane = LocalTangentPlane.at(origin)
+            self._reject(bad)
 
     def _on_target(self, frame: DecodedFrame, now_s: float) -> None:
         msg, sysid = frame.msg, frame.sysid
         if frame.name == "FOLLOW_TARGET":
-            plane = self._plane
+            plane = self.vehicle.plane
             stamp_ms = int(msg.timestamp)  # 0: no sender time, nothing to order by
             order = (f"target:{sysid}:ft", stamp_ms) if stamp_ms else None
             self._accept(
