@@ -232,9 +232,7 @@ def kill9_client_row(loss_action: int) -> Row:
 
 def restart_row() -> Row:
     first = start_mock("--no-target")
-    ports = ("--onboard-port", str(first.onboard_port),
-             "--onboard-remote", f"127.0.0.1:{first.onboard_remote}",
-             "--gcs-port", str(first.gcs_port), "--gcs-remote", f"127.0.0.1:{first.gcs_remote}")
+    ports = first.same_ports_args()
     second = None
     try:
         with Client(("127.0.0.1", first.onboard_port), first.onboard_remote) as c:

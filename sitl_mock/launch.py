@@ -47,6 +47,12 @@ class MockProcess:
     ready: dict = field(default_factory=dict)
     stderr_file: Any = None  # a temporary file: a pipe could fill up and block the mock
 
+    def same_ports_args(self) -> tuple[str, ...]:
+        """The flags that start another mock on exactly these ports (a restart in place)."""
+        return ("--onboard-port", str(self.onboard_port),
+                "--onboard-remote", f"127.0.0.1:{self.onboard_remote}",
+                "--gcs-port", str(self.gcs_port), "--gcs-remote", f"127.0.0.1:{self.gcs_remote}")
+
     def stop(self, timeout_s: float = 10.0) -> tuple[str, str]:
         """SIGTERM, wait, SIGKILL if needed; return (stdout, stderr)."""
         if self.proc.poll() is None:

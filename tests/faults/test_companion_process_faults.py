@@ -178,9 +178,7 @@ def test_kill9_of_the_companion_in_flight_failsafes_the_mock_and_keeps_the_recor
 
 def test_mock_restart_in_flight_is_noticed_and_never_rearmed(tmp_path: Path) -> None:
     first = start_mock("--speed", "2", "--seed", "6", "--target-rate", "20")
-    ports = ("--onboard-port", str(first.onboard_port),
-             "--onboard-remote", f"127.0.0.1:{first.onboard_remote}",
-             "--gcs-port", str(first.gcs_port), "--gcs-remote", f"127.0.0.1:{first.gcs_remote}")
+    ports = first.same_ports_args()
     truth2 = tmp_path / "truth2.jsonl"
     second = None
     comp = None

@@ -109,9 +109,7 @@ def test_sigkill_of_a_streaming_client_triggers_the_offboard_loss_failsafe(
 
 def test_restarted_mock_starts_time_boot_ms_over() -> None:
     first = start_mock("--no-target")
-    ports = ("--onboard-port", str(first.onboard_port),
-             "--onboard-remote", f"127.0.0.1:{first.onboard_remote}",
-             "--gcs-port", str(first.gcs_port), "--gcs-remote", f"127.0.0.1:{first.gcs_remote}")
+    ports = first.same_ports_args()
     second = None
     try:
         with Client(("127.0.0.1", first.onboard_port), first.onboard_remote) as c:
