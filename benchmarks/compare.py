@@ -2,6 +2,11 @@
 
     python benchmarks/compare.py [--duration S] [--speed N] [--seed N] [--json]
                                  [--methods event,position_20,...] [--out DIR] [--config F]
+                                 [--autopilot mock|px4]
+
+``--autopilot px4`` flies event, periodic_20, periodic_50 and position_20 against a real PX4 SITL
+instead (the paper's (40) on PX4's clock, metrics against PX4's estimate and SIH's truth):
+benchmarks/compare_px4.py.  What follows is the mock (the default).
 
 Every method flies the same flight against its own fresh mock PX4 (``sitl_mock``, same
 ``--seed``, the target's FOLLOW_TARGET reports at 20 Hz with 5 mm noise, ``--speed N``), one after
@@ -378,9 +383,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--methods", default="",
                     help="comma-separated subset of: " + ", ".join(m.name for m in METHODS))
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "compare", help="logs go here")
-    ap.add_argument("--config", type=Path, default=LINK_CONFIG,
-                    help="the companion's config for event and periodic_* (default: the link profile)")
+    ap.add_argument("--config", type=Path, default=None,
+                    help="the companion's config for event and periodic_* (default: the link "
+                         "profile; with --autopilot px4: configs/px4_sitl.toml)")
+    ap.add_argument("--autopilot", choices=("mock", "px4"), default="mock",
+                    help="fly each method against a fresh sitl_mock (default) or PX4 SITL")
     args = ap.parse_args(argv)
+    if args.autopilot == "px4":
+        import compare_px4
+
+        return compare_px4.main(ap, args, argv)
+    args.config = args.config or LINK_CONFIG
     if not args.speed > 0 or not args.duration > SETTLE_S:
         ap.error(f"need --speed > 0 and --duration > {SETTLE_S:g} s")
     wanted = [s.strip() for s in args.methods.split(",") if s.strip()]

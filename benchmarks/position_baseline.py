@@ -8,15 +8,24 @@ control path: heartbeat 1 Hz, setpoints for 1 s, DO_SET_MODE (1, 6, 0) OFFBOARD,
 to ``takeoff_alt_m`` by the setpoints themselves, track for ``duration_s``, DO_SET_MODE AUTO.LAND
 (1, 4, 6), wait for the disarm.
 
+Two sources of the path: the moving target's FOLLOW_TARGET reports (the mock's target, projected
+about GPS_GLOBAL_ORIGIN), or, with ``builtin`` (a ``[reference]`` config section), the paper's
+(40) computed here at the autopilot's time ``t`` (time_boot_ms, s): exactly the path
+``companion run --reference builtin`` tracks (companion.sim.reference.paper_reference), so the
+two fly the same p_d(t) on a real PX4 that has no target.
+
 Every rate and timeout is on the autopilot's clock (``time_boot_ms`` of its telemetry), so
 a mock at ``--speed N`` gets a 20 Hz stream of *its* seconds.  Every frame received and sent goes
 to a ``.tlog`` (8-byte big-endian UNIX microsecond stamp + frame, as MAVProxy writes it); a small
 ``.jsonl`` sidecar beside it lists the frames sent (``{"k":"tx", "tlog_index": i, ...}``), so
 ``companion.linkbudget.report`` tells the directions apart.
 
-Run alone against a mock on free ports::
+Run alone against a mock on free ports, or against an autopilot already running (a PX4 SITL:
+it sends to 14540 and listens on 14580), flying the builtin reference of a config::
 
     python benchmarks/position_baseline.py --duration 20 --speed 2
+    python benchmarks/position_baseline.py --listen 14540 --send 14580 --reference builtin \
+        --config configs/px4_sitl.toml --duration 20 --out DIR
 """
 
 from __future__ import annotations
@@ -38,8 +47,12 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from companion.config import ReferenceConfig  # noqa: E402
 from companion.link.events import GeoPoint  # noqa: E402
 from companion.link.geo import LocalTangentPlane  # noqa: E402
+from companion.sim.reference import paper_reference  # noqa: E402
+
+Vec3 = tuple[float, float, float]
 
 AUTOPILOT = (1, 1)  # system, component of the autopilot
 TARGET_SYSID = 2  # the moving target's system id (mock default, configs/mock_case2.toml)
@@ -100,13 +113,15 @@ def fly(listen_port: int, send_port: int, duration_s: float, tlog_path: Path, *,
         offset_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0), rate_hz: float = 20.0,
         takeoff_alt_m: float = 2.0, climb_timeout_s: float = 15.0, land_timeout_s: float = 30.0,
         wall_timeout_s: float = 300.0, host: str = "127.0.0.1",
-        velocity_ff: bool = False) -> BaselineResult:
+        velocity_ff: bool = False, builtin: ReferenceConfig | None = None) -> BaselineResult:
     """Fly one baseline flight against an autopilot that sends to ``host:listen_port`` and
     listens on ``host:send_port``; blocks until landed and disarmed (or a timeout).
 
-    ``velocity_ff``: not what the issue's baseline does (position only); also send the target's
-    velocity, the slope of a quadratic fit to the last ``FF_WINDOW_S`` of reports, as the
-    cascade's velocity feed-forward (a stronger position client, for comparison)."""
+    ``builtin``: stream (40) of this ``[reference]`` at the autopilot's time instead of the
+    target's reports (+ ``offset_ned_m`` either way).  ``velocity_ff``: not what the issue's
+    baseline does (position only); also send the target's velocity as the cascade's velocity
+    feed-forward (a stronger position client, for comparison): the slope of a quadratic fit to
+    the last ``FF_WINDOW_S`` of reports, or with ``builtin`` the exact derivative of (40)."""
     tlog_path = Path(tlog_path)
     side_path = tlog_path.with_suffix(".jsonl")
     mav = mavlink.MAVLink(None, srcSystem=OUR_IDS[0], srcComponent=OUR_IDS[1])
@@ -146,7 +161,8 @@ def fly(listen_port: int, send_port: int, duration_s: float, tlog_path: Path, *,
         plane: LocalTangentPlane | None = None
         t_v: float | None = None  # autopilot time of the newest timed telemetry, s
         p_v = (0.0, 0.0, 0.0)
-        target: tuple[float, float, float] | None = None
+        target: Vec3 | None = None
+        target_v: Vec3 | None = None  # builtin: d/dt of (40) at t, m/s
         history: list[tuple[float, tuple[float, float, float]]] = []  # (report time s, NED m)
         custom_mode, armed, ap_heard = 0, False, False
         phase = "wait"
@@ -155,6 +171,16 @@ def fly(listen_port: int, send_port: int, duration_s: float, tlog_path: Path, *,
         last_sp = last_hb = last_cmd = -math.inf
         wall_end = time.monotonic() + wall_timeout_s
         last_hb_wall = -math.inf
+
+        def due(t: float) -> bool:
+            """A setpoint is due at autopilot time ``t``: every ``period_s`` on average (the
+            next due time advances by the period, so telemetry ticks of 8-12 ms, as PX4's,
+            do not round 50 ms up to 60 ms; after a gap of two periods it restarts at ``t``)."""
+            nonlocal last_sp
+            if t - last_sp < period_s - 1e-9:
+                return False
+            last_sp = last_sp + period_s if t - last_sp < 2.0 * period_s else t
+            return True
 
         def go(name: str, t: float) -> None:
             nonlocal phase, t_phase
@@ -209,6 +235,8 @@ def fly(listen_port: int, send_port: int, duration_s: float, tlog_path: Path, *,
                 if not new_time or t_v is None:
                     continue
                 t = t_v
+                if builtin is not None:
+                    target, target_v = paper_reference(builtin, t), _builtin_velocity(builtin, t)
                 if t - last_hb >= 1.0:
                     last_hb = t
                     send(mavlink.MAVLink_heartbeat_message(
@@ -217,14 +245,13 @@ def fly(listen_port: int, send_port: int, duration_s: float, tlog_path: Path, *,
                 main_mode = (custom_mode >> 16) & 0xFF
                 sub_mode = (custom_mode >> 24) & 0xFF
                 if phase == "wait":
-                    if ap_heard and plane is not None:
+                    if ap_heard and (plane is not None or builtin is not None):
                         hold = (p_v[0], p_v[1], p_v[2] - takeoff_alt_m)
                         go("entry", t)
                     else:
                         continue
                 if phase in ("entry", "offboard", "arming", "climb"):
-                    if t - last_sp >= period_s - 1e-9:
-                        last_sp = t
+                    if due(t):
                         setpoint(t, hold, phase)
                     if phase == "entry" and t - t_phase >= 1.0:
                         go("offboard", t)
@@ -264,11 +291,11 @@ def fly(listen_port: int, send_port: int, duration_s: float, tlog_path: Path, *,
                         res.track_end_s = t
                         go("landing", t)
                         last_cmd = -math.inf
-                    elif t - last_sp >= period_s - 1e-9 and target is not None:
-                        last_sp = t
+                    elif target is not None and due(t):
                         setpoint(t, (target[0] + offset_ned_m[0], target[1] + offset_ned_m[1],
                                      target[2] + offset_ned_m[2]), "track",
-                                 _velocity(history) if velocity_ff else None)
+                                 (target_v if builtin is not None else _velocity(history))
+                                 if velocity_ff else None)
                         continue
                 if phase == "landing":
                     if not armed:
@@ -286,6 +313,12 @@ def fly(listen_port: int, send_port: int, duration_s: float, tlog_path: Path, *,
         finally:
             sock.close()
     return res
+
+
+def _builtin_velocity(cfg: ReferenceConfig, t_s: float) -> Vec3:
+    """d/dt of (40) at ``t_s``: [cos t, -sin t, z_sign 0.5 cos t], m/s."""
+    c = math.cos(t_s)
+    return c, -math.sin(t_s), cfg.z_sign * 0.5 * c
 
 
 def _velocity(history: list[tuple[float, tuple[float, float, float]]]
@@ -309,21 +342,49 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rate", type=float, default=20.0, help="setpoint rate, Hz (autopilot time)")
     ap.add_argument("--velocity-ff", action="store_true",
                     help="also send the target's velocity as feed-forward (not the issue's baseline)")
+    ap.add_argument("--reference", choices=("target", "builtin"), default="target",
+                    help="the target's FOLLOW_TARGET reports, or (40) of --config's [reference] "
+                         "at the autopilot's time")
+    ap.add_argument("--config", type=Path, default=None,
+                    help="companion config: [reference], flight.reference_offset_ned_m and "
+                         "flight.takeoff_altitude_m (default: no offset, 2 m, (40) at altitude)")
+    ap.add_argument("--listen", type=int, default=None, metavar="PORT",
+                    help="fly an autopilot already running that sends here (PX4 SITL: 14540) "
+                         "instead of a fresh mock")
+    ap.add_argument("--send", type=int, default=14580, metavar="PORT",
+                    help="with --listen: the port the autopilot listens on (PX4 SITL: 14580)")
+    ap.add_argument("--stem", default=None, help="file name stem of the .tlog / .jsonl")
+    ap.add_argument("--wall-timeout", type=float, default=300.0, help="give up after this, wall s")
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "compare")
     args = ap.parse_args(argv)
-    from sitl_mock.launch import start_mock
+    offset: Vec3 = (0.0, 0.0, 0.0)
+    takeoff_alt_m = 2.0
+    ref = ReferenceConfig(kind="paper40", z_sign=-1.0, offset_ned_m=(0.0, 0.0, 0.0))
+    if args.config is not None:
+        from companion.config import load_config
 
+        cfg = load_config(args.config)
+        o = cfg.flight.reference_offset_ned_m
+        offset, takeoff_alt_m, ref = (o[0], o[1], o[2]), cfg.flight.takeoff_altitude_m, cfg.reference
+    builtin = ref if args.reference == "builtin" else None
     args.out.mkdir(parents=True, exist_ok=True)
-    stem = "position-" + time.strftime("%Y%m%d-%H%M%S", time.gmtime())
-    truth = args.out / f"{stem}.truth.jsonl"
-    mock = start_mock("--speed", f"{args.speed:g}", "--seed", str(args.seed), "--truth", str(truth),
-                      "--target-rate", "20", "--target-noise", "0.005")
-    try:
-        res = fly(mock.onboard_remote, mock.onboard_port, args.duration,
-                  args.out / f"{stem}.tlog", rate_hz=args.rate,
-                  velocity_ff=args.velocity_ff)
-    finally:
-        mock.stop()
+    stem = args.stem or "position-" + time.strftime("%Y%m%d-%H%M%S", time.gmtime())
+    kw: dict[str, Any] = {"offset_ned_m": offset, "rate_hz": args.rate, "takeoff_alt_m": takeoff_alt_m,
+                          "velocity_ff": args.velocity_ff, "builtin": builtin,
+                          "wall_timeout_s": args.wall_timeout}
+    if args.listen is not None:
+        res = fly(args.listen, args.send, args.duration, args.out / f"{stem}.tlog", **kw)
+    else:
+        from sitl_mock.launch import start_mock
+
+        truth = args.out / f"{stem}.truth.jsonl"
+        mock = start_mock("--speed", f"{args.speed:g}", "--seed", str(args.seed), "--truth",
+                          str(truth), "--target-rate", "20", "--target-noise", "0.005")
+        try:
+            res = fly(mock.onboard_remote, mock.onboard_port, args.duration,
+                      args.out / f"{stem}.tlog", **kw)
+        finally:
+            mock.stop()
     print(json.dumps(res.as_dict(), indent=1))
     return 0 if res.ok else 1
 

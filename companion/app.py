@@ -160,7 +160,7 @@ async def fly(
                 "thrust_norm": action.thrust_norm, "cause": action.cause}))
         elif isinstance(action, CommandAction):
             {"offboard": session.set_mode_offboard, "arm": session.arm,
-             "land": session.set_mode_land}[action.name](now)
+             "land": session.set_mode_land, "hold": session.set_mode_hold}[action.name](now)
         elif isinstance(action, StepAction):
             records.append(("step", {"t_s": action.t_s, "signals": action.signals}))
         elif isinstance(action, NoteAction):
@@ -333,19 +333,13 @@ class RunRequest:
             raise ValueError(f"signing link id must be in 0..255, got {self.signing_link_id}")
 
 
-# Streams the flight never reads, switched off on the onboard link (SET_MESSAGE_INTERVAL -1):
-# ATTITUDE (30), GLOBAL_POSITION_INT (33), HIGHRES_IMU (105).  At 50-100 Hz each they would be
-# most of the downlink and most of the companion's decoding work, for nothing.
-UNUSED_STREAMS_US: tuple[tuple[int, int], ...] = ((30, -1), (33, -1), (105, -1))
-
-
 def session_config(cfg: Config) -> SessionConfig:
     """The session for this config: PX4 ids, the target's system id, streams, the rate limit."""
     lim = cfg.limits.rate_max_rad_s
     fast_us = round(1e6 / cfg.flight.state_stream_hz)
     streams = tuple((m, fast_us if m in FAST_STREAMS else us) for m, us in DEFAULT_STREAMS_US)
     return SessionConfig(target_sysid=cfg.flight.target_sysid,
-                         streams_us=streams + UNUSED_STREAMS_US,
+                         streams_us=streams,  # + SessionConfig.streams_off switched off
                          max_rate_rad_s=lim if lim > 0 else ev.MAX_RATE_RAD_S)
 
 

@@ -96,6 +96,10 @@ def _add_demo(sub: Any) -> None:
     p.add_argument("--config", type=Path, default=None,
                    help="companion config (default configs/mock_case2.toml; "
                         "configs/mock_case2_lowrate.toml is the link profile)")
+    p.add_argument("--mock-config", type=Path, default=None, metavar="FILE",
+                   help="the mock's vehicle (sitl-mock --config; default configs/mock.toml); "
+                        "configs/mock_px4sih.toml answers like PX4 SIH (fly it with "
+                        "--config configs/px4_sitl.toml)")
 
 
 def _add_tradeoff(sub: Any) -> None:
@@ -145,6 +149,12 @@ def cmd_tradeoff(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_identify(sub: Any) -> None:
+    from companion.identify.command import add_identify_parser
+
+    add_identify_parser(sub)
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="companion",
@@ -161,6 +171,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_linkbudget_parser(sub)
     add_replay_parser(sub)
     _add_tradeoff(sub)
+    _add_identify(sub)
     return ap
 
 
@@ -282,9 +293,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if not args.duration > 0:
         raise ConfigError(f"--duration must be > 0, got {args.duration}")
     cfg = load_config(args.config) if args.config is not None else None
+    if args.mock_config is not None:  # a bad mock config: one line here, not a mock that won't start
+        from sitl_mock.config import load_config as load_mock_config
+
+        load_mock_config(args.mock_config)  # its ConfigError is a ValueError: rc 2, one line
     try:
         summary, ok = run_demo(args.duration, args.speed, args.log, not args.quiet, args.seed,
-                               cfg=cfg)
+                               cfg=cfg, mock_config=args.mock_config)
     except RunError as exc:
         print(f"companion demo: error: {exc}", file=sys.stderr)
         return 1
@@ -297,13 +312,20 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0 if ok else 1
 
 
+def _cmd_identify(args: argparse.Namespace) -> int:
+    from companion.identify.command import cmd_identify
+
+    return cmd_identify(args)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     from companion.linkbudget import cmd_linkbudget
     from companion.replay import cmd_replay
 
     handlers = {"simulate": cmd_simulate, "run": cmd_run, "demo": cmd_demo,
-                "link-budget": cmd_linkbudget, "replay": cmd_replay, "tradeoff": cmd_tradeoff}
+                "link-budget": cmd_linkbudget, "replay": cmd_replay, "tradeoff": cmd_tradeoff,
+                "identify": _cmd_identify}
     try:
         return handlers[args.command](args)
     except (ConfigError, ValueError) as exc:

@@ -43,6 +43,28 @@ class VehicleModel:
     rate_loop_tau_s: float = _spec(nonneg=True)
     rate_lead_filter_hz: float = _spec(positive=True)
     thrust_max_n: float = _spec(nonneg=True, required=False, default=0.0)
+    # Identified by `companion identify` (or 0 = unknown / none): the loop delay from the state
+    # sample a setpoint is computed on to the start of its effect in the telemetry, s; the lag
+    # of the thrust response, s; the normalized thrust that holds altitude.
+    rate_delay_s: float = _spec(nonneg=True, required=False, default=0.0)
+    thrust_tau_s: float = _spec(nonneg=True, required=False, default=0.0)
+    hover_thrust_norm: float = _spec(nonneg=True, required=False, default=0.0)
+    # the lead on the sent rates is rate_lead_scale x rate_loop_tau_s (1: invert the lag; 0: off)
+    rate_lead_scale: float = _spec(nonneg=True, required=False, default=1.0)
+
+
+@dataclass(frozen=True, slots=True)
+class PredictorConfig:
+    """State predictor over the vehicle's loop delay (ours; the paper has no delay).
+
+    ``smith``: the controller sees the measured state propagated over ``horizon_scale x
+    vehicle.rate_delay_s`` through the nominal model with the commands already sent
+    (companion/core/predictor.py).  Optional section: absent means ``kind = "none"``.
+    """
+
+    kind: str = _spec(choices=("none", "smith"), required=False, default="none")
+    horizon_scale: float = _spec(nonneg=True, required=False, default=1.0)
+    substep_s: float = _spec(positive=True, required=False, default=0.005)
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,6 +90,9 @@ class GainsConfig:
     k_eta_kg_s: Vec3 = _spec(length=3, positive=True)  # K_eta, disturbance observer (27)-(28)
     k_yaw_1_s: float = _spec(nonneg=True)  # proportional yaw law for Omega_hat_3
     yaw_ref_rad: float = _spec()  # desired yaw
+    # alpha_dot of (17)-(19): "filter" (the paper's DSC filter) or "measured" (from the measured
+    # velocity: -K_1 (v - p_d_dot) + p_d_ddot; far less noise on an estimated state)
+    alpha_dot: str = _spec(choices=("filter", "measured"), required=False, default="filter")
 
 
 @dataclass(frozen=True, slots=True)
@@ -100,6 +125,10 @@ class LimitsConfig:
 
     thrust_max_n: float = _spec(nonneg=True)
     rate_max_rad_s: float = _spec(nonneg=True)
+    # bounds on the desired force (33): r3d within this of vertical (0 = off), deg; and at least
+    # this fraction of m_o g of it upwards (0 = off)
+    tilt_max_deg: float = _spec(nonneg=True, required=False, default=0.0)
+    min_lift_frac: float = _spec(nonneg=True, required=False, default=0.0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -151,6 +180,9 @@ class PlantConfig:
     # the vehicle's rate loop, as the mock models it: first-order lag on the commanded body
     # rates, s (0 = ideal, the paper); with the limits of [limits] applied to the command
     rate_tau_s: float = _spec(nonneg=True)
+    # the simulated vehicle's thrust lag (motors), s, and its loop delay beyond the uplink's, s
+    thrust_tau_s: float = _spec(nonneg=True, required=False, default=0.0)
+    drag_n_per_m_s: float = _spec(nonneg=True, required=False, default=0.0)  # linear drag, N/(m/s)
 
 
 @dataclass(frozen=True, slots=True)
@@ -169,6 +201,48 @@ class FlightConfig:
     # LOCAL_POSITION_NED and ATTITUDE_QUATERNION requested at this rate; the flight core steps
     # once per LOCAL_POSITION_NED, so this is also the control rate, Hz
     state_stream_hz: float = _spec(positive=True)
+    # acceleration bound of the take-off / approach reference, m/s^2 (its steps reach the body
+    # rates through alpha_dot and filter (31): a slow vehicle wants it gentle)
+    approach_accel_m_s2: float = _spec(positive=True, required=False, default=1.5)
+
+
+@dataclass(frozen=True, slots=True)
+class SafetyConfig:
+    """Limits of the safety supervisor (companion/flight/supervisor.py; ours, not the paper's).
+
+    Passing one while the companion flies: one last setpoint (zero body rates, hover thrust),
+    then AUTO.LOITER (hold), AUTO.LAND if holding is refused, and the run exits non-zero.
+    Optional section: absent means these defaults.  A limit set huge switches its check off.
+    """
+
+    max_tilt_deg: float = _spec(positive=True, required=False, default=40.0)  # tilt now, deg
+    # tilt + measured tilt rate x lookahead_s + what the commands of the last delay_s add, deg
+    predicted_tilt_deg: float = _spec(positive=True, required=False, default=45.0)
+    # look-ahead of that prediction: the vehicle's delay + rate lag (PX4 SIH ~0.05 + 0.1 s); the
+    # supervisor uses at least vehicle.rate_delay_s + vehicle.rate_loop_tau_s, s
+    lookahead_s: float = _spec(nonneg=True, required=False, default=0.15)
+    # the vehicle's pure delay of a body-rate command, over which the commands already sent still
+    # act (vehicle.rate_delay_s replaces it when identified), s
+    delay_s: float = _spec(nonneg=True, required=False, default=0.05)
+    # a commanded body rate beyond this (~2 x PX4's MC_ROLLRATE_MAX 3.8): the vehicle cannot
+    # follow it (PX4 does not clamp offboard rates) and the prediction above no longer holds, rad/s
+    max_command_rad_s: float = _spec(positive=True, required=False, default=7.0)
+    # trip when more than this fraction of the control steps of the last saturation_window_s had
+    # a commanded body rate at the rate limit (> 1: off), dimensionless
+    saturation_fraction: float = _spec(positive=True, required=False, default=0.5)
+    saturation_window_s: float = _spec(positive=True, required=False, default=1.0)  # s
+    # the rate limit counted when [limits] rate_max_rad_s = 0 (PX4 MC_ROLLRATE_MAX ~ 3.8), rad/s
+    saturation_rate_rad_s: float = _spec(positive=True, required=False, default=3.5)
+    max_error_m: float = _spec(positive=True, required=False, default=3.0)  # ||e_p|| (14), m
+    # divergence: peak ||e_p|| of the newer half of this window > divergence_ratio x the peak of
+    # its older half (a ramp from zero grows at most 2x), counted once that older peak is at
+    # least divergence_min_m (a transient from rest looks exponential at first), s / - / m
+    divergence_window_s: float = _spec(positive=True, required=False, default=1.0)
+    divergence_ratio: float = _spec(positive=True, required=False, default=2.5)
+    divergence_min_m: float = _spec(nonneg=True, required=False, default=0.2)
+    # no AUTO.LOITER reported within this after the trip (PX4's mode comes with its 1 Hz
+    # heartbeat): AUTO.LAND; and as long again for AUTO.LAND, autopilot s
+    hold_timeout_s: float = _spec(positive=True, required=False, default=2.0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -186,6 +260,8 @@ class Config:
     simulation: SimulationConfig
     plant: PlantConfig
     flight: FlightConfig
+    predictor: PredictorConfig = field(default_factory=PredictorConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
     source: str = "<memory>"
 
 
@@ -194,7 +270,10 @@ _SECTION_TYPES = {
     "fuzzy": FuzzyConfig, "trigger": TriggerConfig, "limits": LimitsConfig,
     "reference": ReferenceConfig, "conditioning": ConditioningConfig,
     "simulation": SimulationConfig, "plant": PlantConfig, "flight": FlightConfig,
+    "predictor": PredictorConfig, "safety": SafetyConfig,
 }
+# sections a file may leave out: every key has a default
+_OPTIONAL_SECTIONS = frozenset({"predictor", "safety"})
 
 
 def _convert(value: Any, f: Any, where: str) -> Any:
@@ -275,6 +354,9 @@ def config_from_dict(data: dict[str, Any], source: str = "<memory>") -> Config:
     sections = {}
     for name in _SECTION_TYPES:
         if name not in data:
+            if name in _OPTIONAL_SECTIONS:
+                sections[name] = _build_section(name, {}, source)
+                continue
             raise ConfigError(f"{source}: section '[{name}]' is missing")
         sections[name] = _build_section(name, data[name], source)
     cfg = Config(**sections, source=source)

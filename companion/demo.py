@@ -25,11 +25,14 @@ TARGET_NOISE_M = 0.005
 
 def run_demo(duration_s: float, speed: float, log_dir: Path, verbose: bool,
              seed: int = 1, cfg: Config | None = None, target_rate_hz: float = TARGET_RATE_HZ,
-             stem: str | None = None) -> tuple[dict[str, Any], bool]:
+             stem: str | None = None,
+             mock_config: Path | None = None) -> tuple[dict[str, Any], bool]:
     """Start the mock, fly, stop the mock; returns (summary, ok).
 
     ``cfg`` (default configs/mock_case2.toml), the target's report rate and the log stem are
-    parameters so that benchmarks/compare.py flies exactly this flight with other settings.
+    parameters so that benchmarks/compare.py flies exactly this flight with other settings;
+    ``mock_config`` is the mock's own configuration (``sitl-mock --config``; default its
+    built-in vehicle, e.g. configs/mock_px4sih.toml for the PX4 SIH-like one).
     """
     from sitl_mock.launch import start_mock
 
@@ -39,8 +42,10 @@ def run_demo(duration_s: float, speed: float, log_dir: Path, verbose: bool,
     stem = stem or "demo-" + time.strftime("%Y%m%d-%H%M%S", time.gmtime())
     log_dir.mkdir(parents=True, exist_ok=True)
     truth = log_dir / f"{stem}.truth.jsonl"
+    mock_args = ("--config", str(mock_config)) if mock_config is not None else ()
     mock = start_mock("--speed", f"{speed:g}", "--seed", str(seed), "--truth", str(truth),
-                      "--target-rate", f"{target_rate_hz:g}", "--target-noise", f"{TARGET_NOISE_M:g}")
+                      "--target-rate", f"{target_rate_hz:g}", "--target-noise", f"{TARGET_NOISE_M:g}",
+                      *mock_args)
     try:
         req = RunRequest(f"udpin:127.0.0.1:{mock.onboard_remote}", cfg,
                          FlightOptions(duration_s=duration_s, settle_s=cfg.simulation.settle_s),

@@ -103,8 +103,10 @@ def _by_source(scan: TlogScan, up: np.ndarray) -> list[dict[str, Any]]:
     return rows
 
 
-TIME_BOOT_MS_FIRST_MSGIDS = (30, 31, 32, 33, 83)  # ATTITUDE, ATTITUDE_QUATERNION, LOCAL_POSITION_NED,
-# GLOBAL_POSITION_INT, ATTITUDE_TARGET: time_boot_ms (uint32) is the first payload field on the wire
+TIME_BOOT_MS_FIRST_MSGIDS = (30, 31, 32, 33)  # ATTITUDE, ATTITUDE_QUATERNION, LOCAL_POSITION_NED,
+# GLOBAL_POSITION_INT: time_boot_ms (uint32) is the first payload field on the wire.  Not
+# ATTITUDE_TARGET (83): in body-rate OFFBOARD PX4 stamps it from a stale attitude setpoint (its
+# time_boot_ms stood still for seconds, measured on PX4 SITL), which spoilt the fit
 TIME_SCALE_TOLERANCE = 0.05  # |scale - 1| below this: the tlog clock is taken as the vehicle's
 
 

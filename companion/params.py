@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import math
+
 from companion.config import Config
 from companion.core.conditioning import ConditionerParams
 from companion.core.controller import ControllerParams
+from companion.core.predictor import PredictorParams
 from companion.core.trigger import TriggerParams
 
 
@@ -38,8 +41,11 @@ def controller_params(cfg: Config) -> ControllerParams:
         thrust_hold=tr.thrust == "hold",
         thrust_max_n=cfg.limits.thrust_max_n,
         rate_max_rad_s=cfg.limits.rate_max_rad_s,
-        rate_lead_s=cfg.vehicle.rate_loop_tau_s,
+        tilt_max_rad=math.radians(cfg.limits.tilt_max_deg),
+        min_lift_n=cfg.limits.min_lift_frac * cfg.vehicle.nominal_mass_kg * cfg.vehicle.gravity_m_s2,
+        rate_lead_s=cfg.vehicle.rate_lead_scale * cfg.vehicle.rate_loop_tau_s,
         rate_lead_filter_hz=cfg.vehicle.rate_lead_filter_hz,
+        alpha_dot_measured=cfg.gains.alpha_dot == "measured",
         pi1_0_m=cfg.observer.pi1_0_m,
         pi2_0_m=cfg.observer.pi2_0_m,
     )
@@ -54,4 +60,16 @@ def conditioner_params(cfg: Config) -> ConditionerParams | None:
         order=c.model_order, noise_m=c.noise_m, process_psd=c.process_psd,
         smoother_hz=c.smoother_hz, max_accel_m_s2=c.max_accel_m_s2, max_error_m=c.max_error_m,
         timeout_s=c.timeout_s, hold_decay_s=c.hold_decay_s,
+    )
+
+
+def predictor_params(cfg: Config) -> PredictorParams | None:
+    """The state predictor's parameters, or None when the controller sees the state as measured."""
+    pc, veh = cfg.predictor, cfg.vehicle
+    if pc.kind == "none":
+        return None
+    return PredictorParams(
+        delay_s=veh.rate_delay_s, rate_tau_s=veh.rate_loop_tau_s, thrust_tau_s=veh.thrust_tau_s,
+        m_o_kg=veh.nominal_mass_kg, g_m_s2=veh.gravity_m_s2,
+        horizon_s=pc.horizon_scale * veh.rate_delay_s, substep_s=pc.substep_s,
     )

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from pymavlink.dialects.v20 import ardupilotmega as _dialect
+from pymavlink.dialects.v20 import all as _dialect  # ardupilotmega + development (PX4) + the rest
 
 STAMP_LEN = 8  # bytes, big-endian microseconds since the UNIX epoch
 MAGIC_V2 = 0xFD
@@ -48,7 +48,8 @@ for _mid, _cls in _dialect.mavlink_map.items():
 
 
 def message_name(msgid: int) -> str:
-    """MAVLink name of ``msgid`` (ardupilotmega dialect, which includes common), or MSG_<id>."""
+    """MAVLink name of ``msgid`` (pymavlink's ``all`` dialect: common, ardupilotmega and PX4's
+    development, e.g. CURRENT_MODE), or MSG_<id>."""
     cls = _dialect.mavlink_map.get(int(msgid))
     return str(cls.msgname) if cls is not None else f"MSG_{int(msgid)}"
 

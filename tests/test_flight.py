@@ -41,6 +41,11 @@ class Script:
     """Drives a core with an autopilot that streams state every 10 ms; records everything."""
 
     def __init__(self, options: FlightOptions | None = None, cfg=CFG) -> None:
+        # the scripted vehicle never moves, so its commanded body rates saturate for good and the
+        # safety supervisor rightly trips on it (tests/test_supervisor*.py): off for the phases
+        from companion.config import replace_section
+
+        cfg = replace_section(cfg, "safety", saturation_fraction=2.0)
         self.core = FlightCore(cfg, options or FlightOptions(duration_s=1.0, settle_s=0.2))
         self.t_ms = 1000
         self.inputs: list[object] = []
@@ -56,6 +61,8 @@ class Script:
     def sample(self, dt_ms: int = 10, target: bool = True) -> list[object]:
         """One state sample (attitude then position) and, every 50 ms, a target report."""
         self.t_ms += dt_ms
+        if self.core.sub_phase == "spoolup":  # the thrust ramp lifts it off (takeoff.py)
+            self.p_ned_m = (0.0, 0.0, -0.1)
         out = self.feed(ev.AttitudeQuaternion(self.t_ms, Q_LEVEL, (0.0, 0.0, 0.0)))
         if target and self.t_ms % 50 == 0:
             out += self.feed(target_at(self.t_ms / 1000.0))
@@ -102,7 +109,8 @@ def test_entry_streams_then_offboard_then_arm_then_initial_setpoint() -> None:
     assert pending and {a.cause for a in pending} == {"entry"}  # streaming while arm is pending
     s.feed(ev.ArmedChanged(True))
     first = [a for a in s.sample() if isinstance(a, SetpointAction)]
-    assert [a.cause for a in first] == ["initial"]
+    assert [a.cause for a in first] == ["spoolup"]  # level rates, thrust ramp (takeoff.py)
+    assert first[0].omega_frd_rad_s == (0.0, 0.0, 0.0) and 0.0 < first[0].thrust_norm < 1.0
 
 
 def test_rejected_offboard_is_reported_by_name_retried_then_given_up() -> None:
@@ -161,8 +169,9 @@ def test_reference_never_jumps_from_take_off_to_tracking() -> None:
     s = Script(FlightOptions(duration_s=0.5, settle_s=0.1))
     s.to_flying()
     s.until(lambda a: a == CommandAction("land"))
-    p_d = [a.signals["p_d_ned_m"] for a in s.actions if isinstance(a, StepAction)]
-    assert p_d[0] == pytest.approx((0.0, 0.0, 0.0))  # starts where the vehicle stands
+    p_d = [a.signals["p_d_ned_m"] for a in s.actions
+           if isinstance(a, StepAction) and a.signals["phase"] != "spoolup"]
+    assert p_d[0] == pytest.approx((0.0, 0.0, -0.1))  # starts where the vehicle lifted off
     steps = [math.dist(a, b) for a, b in itertools.pairwise(p_d)]
     # at most (approach speed + target speed ~1.1 m/s) x 10 ms, plus the 3 mm handover
     assert max(steps) < (CFG.flight.approach_speed_m_s + 1.2) * 0.01 + 0.004
@@ -233,7 +242,7 @@ def test_recorded_inputs_rerun_to_the_same_setpoints_bit_for_bit() -> None:
     s.until(lambda a: a == CommandAction("land"))
     records = [encode_input(e) for e in s.inputs]
     assert all(decode_input(r) == e for r, e in zip(records, s.inputs))
-    again = [a for _, a in rerun(CFG, s.core.opt, records)]
+    again = [a for _, a in rerun(s.core.cfg, s.core.opt, records)]
     assert again == s.setpoints()
 
 
@@ -290,9 +299,11 @@ def test_autopilot_lost_in_flight_ends_the_run() -> None:
 
 def test_px4_sitl_config_loads_and_flies_the_phases() -> None:
     cfg = load_config(ROOT / "configs" / "px4_sitl.toml")
-    assert cfg.vehicle.thrust_max_n == 20.0 and cfg.vehicle.nominal_mass_kg == pytest.approx(0.85)
+    # the identified profile (px4_sih_profile.toml): m_o g / hover thrust, not SIH's 4 x 5 N
+    assert 15.0 < cfg.vehicle.thrust_max_n < 19.0 and cfg.vehicle.nominal_mass_kg == pytest.approx(0.85)
+    assert cfg.vehicle.rate_delay_s > 0.0 and cfg.predictor.kind == "smith"
     s = Script(FlightOptions(duration_s=0.5, settle_s=0.1), cfg=cfg)
     s.to_flying()
     s.until(lambda a: a == CommandAction("land"))
     hover = [a.thrust_norm for a in s.setpoints() if a.cause == "initial"]
-    assert hover and 0.3 < hover[0] < 0.7  # about m_o g / 20 N at rest
+    assert hover and 0.3 < hover[0] < 0.7  # about the hover thrust / 20 N at lift-off

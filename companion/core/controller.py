@@ -72,7 +72,20 @@ class ControllerParams:
     # Omega_hat + rate_lead_s * d/dt Omega_hat, the derivative low-passed at rate_lead_filter_hz.
     # 0 = off (the paper: rates applied instantly).
     rate_lead_s: float = 0.0
+    # Bounds on the desired force f_bar_d (33), so r3d of (6) stays within tilt_max_rad of
+    # vertical and at least min_lift_n of it points up (0 = off, the paper).  Why: where T_d
+    # nears 0 (a vehicle shooting up, a large e_v) r3d of (6) swings freely and (37) spins the
+    # vehicle at its rate limit; the cone is convex, so filter (31) keeps f_d inside it too.
+    tilt_max_rad: float = 0.0
+    min_lift_n: float = 0.0
     rate_lead_filter_hz: float = 8.0
+    # alpha_dot from the DSC filter (17) (the paper), or from the measured velocity:
+    # alpha_dot = -K_1 (v - p_d_dot) + p_d_ddot, d/dt of alpha_bar (19) with the measured v in
+    # place of the differentiated position.  Why: filter (17) differentiates e_p, and filter (31)
+    # differentiates again; on PX4's EKF2 estimate (position residuals of 1-3 mm per 8 ms
+    # sample, i.e. 0.1-0.25 m/s of apparent velocity) that chain alone asked for +-1-2 rad/s of
+    # body-rate noise (measured).  The velocity estimate is 10x smoother (1-1.5 cm/s per sample).
+    alpha_dot_measured: bool = False
     pi1_0_m: Vec3 = (0.0, 0.0, 0.0)
     pi2_0_m: Vec3 = (0.0, 0.0, 0.0)
 
@@ -86,6 +99,14 @@ class Measurement(NamedTuple):
     p_ref_ned_m: Vec3  # reference p_d (the target's reported or conditioned position + offset)
     # p_d_dot from the reference conditioner; None: estimated by the high-gain observer (20)
     v_ref_ned_m_s: Vec3 | None = None
+    # With a state predictor (companion/core/predictor.py) p, v, R above are predicted to the
+    # instant the command takes effect; the disturbance observer (27)-(28) must then be fed the
+    # *measured* velocity and the force acting at the measurement instant instead (running it on
+    # its own prediction is an algebraic loop).  None: the same state as above, the force applied.
+    v_do_ned_m_s: Vec3 | None = None
+    force_do_n: Vec3 | None = None
+    # p_d_ddot (the conditioner's), for alpha_dot from the measured velocity
+    a_ref_ned_m_s2: Vec3 = (0.0, 0.0, 0.0)
 
 
 class ControllerState(NamedTuple):
@@ -105,6 +126,9 @@ class ControllerState(NamedTuple):
     t_last_tx_s: float | None
     omega_hat_prev_rad_s: Vec3 = (0.0, 0.0, 0.0)  # for the lead's derivative
     omega_hat_rate_rad_s2: Vec3 = (0.0, 0.0, 0.0)  # low-passed d/dt Omega_hat
+    # with Measurement.v_do_ned_m_s (a predictor in front): the previous measured velocity; then
+    # eta_hat holds D_hat itself and eta_goal the previous -(f + m_o g e3 + Theta^T varpi)
+    v_do_prev_m_s: Vec3 | None = None
 
 
 class StepOutput(NamedTuple):
@@ -129,9 +153,11 @@ def _clamp(x: float, lim: float) -> float:
     return x if lim <= 0.0 else (lim if x > lim else (-lim if x < -lim else x))
 
 
-def init_state(p: ControllerParams, m: Measurement, t_s: float) -> ControllerState:
+def init_state(p: ControllerParams, m: Measurement, t_s: float,
+               d_hat0_n: Vec3 = (0.0, 0.0, 0.0)) -> ControllerState:
     """Initial memory (PAPER-NOTES 7): alpha(0) = alpha_bar(0), f_d(0) = f_bar_d(0),
-    eta_hat(0) = -K_eta e_v(0) so that D_hat(0) = 0, Theta_hat(0) = 0."""
+    eta_hat(0) = D_hat(0) - K_eta e_v(0) so that D_hat(0) = ``d_hat0_n`` (default 0: the
+    paper's start; a take-off hands over the force found holding the vehicle), Theta_hat(0) = 0."""
     obs = ObserverState(p.pi1_0_m, p.pi2_0_m)
     inv_eps = 1.0 / p.epsilon_s
     pos, vel, ref = m.p_ned_m, m.v_ned_m_s, m.p_ref_ned_m
@@ -139,10 +165,10 @@ def init_state(p: ControllerParams, m: Measurement, t_s: float) -> ControllerSta
     vd = m.v_ref_ned_m_s if m.v_ref_ned_m_s is not None else tuple(x * inv_eps for x in p.pi2_0_m)
     alpha = tuple(-p.k1[i] * e_p[i] + vd[i] for i in range(3))
     e_v = tuple(vel[i] - alpha[i] for i in range(3))
-    eta = tuple(-p.k_eta[i] * e_v[i] for i in range(3))
+    eta = tuple(d_hat0_n[i] - p.k_eta[i] * e_v[i] for i in range(3))
     ge3 = (0.0, 0.0, p.g_m_s2)
-    # f_bar_d (33) with alpha_dot = 0, Theta_hat = 0 and D_hat = 0
-    f_d = tuple(-p.k2[i] * e_v[i] - e_p[i] - p.m_o_kg * ge3[i] for i in range(3))
+    # f_bar_d (33) with alpha_dot = 0, Theta_hat = 0 and D_hat = d_hat0_n
+    f_d = tuple(-p.k2[i] * e_v[i] - e_p[i] - p.m_o_kg * ge3[i] - d_hat0_n[i] for i in range(3))
     n = len(p.centers)
     zero3 = (0.0, 0.0, 0.0)
     return ControllerState(
@@ -164,7 +190,8 @@ def step(
     # 1. disturbance observer (27) and adaptive law (34) over the elapsed step
     eta = s.eta_hat
     theta = s.theta
-    if dt_s > 0.0:
+    v_do = m.v_do_ned_m_s
+    if dt_s > 0.0 and v_do is None:
         goal = s.eta_goal
         k_eta = p.k_eta
         eta = (
@@ -172,6 +199,7 @@ def step(
             goal[1] + (eta[1] - goal[1]) * math.exp(-k_eta[1] / m_o * dt_s),
             goal[2] + (eta[2] - goal[2]) * math.exp(-k_eta[2] / m_o * dt_s),
         )
+    if dt_s > 0.0:
         if len(p.centers) > VECTOR_RULES:
             theta = adapt_np(theta, s.varpi_held, s.e_v_held, p.gamma, p.sigma, p.law_sign, dt_s)
         else:
@@ -207,7 +235,14 @@ def step(
         cy = 1.0 - math.exp(-dt_s / zp[1])
         cz = 1.0 - math.exp(-dt_s / zp[2])
         al = (al[0] + cx * (abx - al[0]), al[1] + cy * (aby - al[1]), al[2] + cz * (abz - al[2]))
-    adx, ady, adz = (abx - al[0]) / zp[0], (aby - al[1]) / zp[1], (abz - al[2]) / zp[2]
+    if p.alpha_dot_measured:
+        vel_ = m.v_ned_m_s
+        a_r = m.a_ref_ned_m_s2
+        adx = -k1[0] * (vel_[0] - vdx) + a_r[0]
+        ady = -k1[1] * (vel_[1] - vdy) + a_r[1]
+        adz = -k1[2] * (vel_[2] - vdz) + a_r[2]
+    else:
+        adx, ady, adz = (abx - al[0]) / zp[0], (aby - al[1]) / zp[1], (abz - al[2]) / zp[2]
 
     # 4. e_v (15), fuzzy basis (12), D_hat (28), f_bar_d (33)
     vel = m.v_ned_m_s
@@ -220,11 +255,38 @@ def step(
         varpi = fuzzy_basis(z, p.centers, p.inv_width_sq)
         tvx, tvy, tvz = theta_dot_varpi(theta, varpi)
     ke = p.k_eta
-    dhx, dhy, dhz = eta[0] + ke[0] * evx, eta[1] + ke[1] * evy, eta[2] + ke[2] * evz
+    if v_do is None:
+        dhx, dhy, dhz = eta[0] + ke[0] * evx, eta[1] + ke[1] * evy, eta[2] + ke[2] * evz
+    else:
+        # (27)-(28) make D_hat a first-order filter, rate K_eta / m_o, of the residual
+        # m_o v_dot - f - m_o g e3 - Theta^T varpi (eta_hat_dot + K_eta e_v_dot: the alpha terms
+        # cancel).  Fed the *measured* velocity and the force acting when it was measured (a
+        # predictor in front), and discretized exactly over the step: the eta form with inputs
+        # held over a step as long as 1 / (K_eta / m_o) weighs the velocity increment up to 1.7x
+        # (10 ms steps, Table II) and leaves part of K_eta alpha in D_hat (docs/px4-sitl.md).
+        vp = s.v_do_prev_m_s
+        if vp is not None and dt_s > 0.0:
+            g_prev = s.eta_goal
+            eta = tuple(  # type: ignore[assignment]
+                g_prev[i] + m_o * (v_do[i] - vp[i]) / dt_s
+                + (eta[i] - g_prev[i] - m_o * (v_do[i] - vp[i]) / dt_s)
+                * math.exp(-ke[i] / m_o * dt_s)
+                for i in range(3))
+        elif vp is None:  # first step in this form: D_hat(0) as init_state set it
+            eta = tuple(eta[i] + ke[i] * (v_do[i] - al[i]) for i in range(3))  # type: ignore[assignment]
+        dhx, dhy, dhz = eta
     k2 = p.k2
     fbx = -k2[0] * evx - epx + m_o * adx - tvx - dhx
     fby = -k2[1] * evy - epy + m_o * ady - tvy - dhy
     fbz = -k2[2] * evz - epz - m_o * (g - adz) - tvz - dhz
+    if p.min_lift_n > 0.0 and -fbz < p.min_lift_n:
+        fbz = -p.min_lift_n
+    if p.tilt_max_rad > 0.0:
+        h_max = -fbz * math.tan(p.tilt_max_rad) if fbz < 0.0 else 0.0
+        h = math.sqrt(fbx * fbx + fby * fby)
+        if h > h_max:
+            c_h = h_max / h
+            fbx, fby = fbx * c_h, fby * c_h
 
     # 5. filter (31), thrust direction (6) and its derivative
     fd = s.f_d_n
@@ -321,16 +383,21 @@ def step(
     thrust_applied = thrust_held if (p.thrust_hold or not finite) else thrust
 
     # Inputs of (27) and (34) held over the next step; (27) uses the force actually applied.
-    fax, fay, faz = -thrust_applied * r3x, -thrust_applied * r3y, -thrust_applied * r3z
-    eta_goal = (
-        -(fax - m_o * adx + tvx + ke[0] * evx),
-        -(fay - m_o * ady + tvy + ke[1] * evy),
-        -(faz + m_o * (g - adz) + tvz + ke[2] * evz),
-    )
+    if v_do is None:
+        fax, fay, faz = -thrust_applied * r3x, -thrust_applied * r3y, -thrust_applied * r3z
+        eta_goal = (
+            -(fax - m_o * adx + tvx + ke[0] * evx),
+            -(fay - m_o * ady + tvy + ke[1] * evy),
+            -(faz + m_o * (g - adz) + tvz + ke[2] * evz),
+        )
+    else:  # the residual's known part at the measurement instant, for the next step
+        fax, fay, faz = m.force_do_n if m.force_do_n is not None else (
+            -thrust_applied * r3x, -thrust_applied * r3y, -thrust_applied * r3z)
+        eta_goal = (-(fax + tvx), -(fay + tvy), -(faz + m_o * g + tvz))
     e_v = (evx, evy, evz)
     new_state = ControllerState(
         t_s, ObserverState(p1, p2), al, fd, eta, theta, varpi, e_v, eta_goal,
-        omega_held, thrust_held, t_last, (omx, omy, omz), om_rate,
+        omega_held, thrust_held, t_last, (omx, omy, omz), om_rate, v_do,
     )
     out = StepOutput(
         bool(cause), cause, thrust_applied, omega_held, thrust, (omx, omy, omz), value,

@@ -34,7 +34,8 @@ __all__ = [
 ]
 
 CONFIG_SECTIONS = ("vehicle", "observer", "gains", "fuzzy", "trigger", "limits", "reference",
-                   "conditioning", "simulation", "plant", "flight")
+                   "conditioning", "simulation", "plant", "flight", "predictor",
+                   "safety")
 
 
 def start_record(cfg: Config, options: FlightOptions) -> dict[str, Any]:

@@ -36,9 +36,10 @@ class ApproachState(NamedTuple):
     goal_ned_m: Vec3 | None = None  # the goal at t_s (None: just started or goal switched)
 
 
-def start_approach(t_s: float, p_ned_m: Vec3) -> ApproachState:
-    """At rest where the vehicle is (so e_p(0) = 0 at take-off)."""
-    return ApproachState(t_s, p_ned_m, (0.0, 0.0, 0.0))
+def start_approach(t_s: float, p_ned_m: Vec3,
+                   v_ned_m_s: Vec3 = (0.0, 0.0, 0.0)) -> ApproachState:
+    """Where the vehicle is, moving as it moves (so e_p(0) = 0 and e_v(0) = 0 at take-off)."""
+    return ApproachState(t_s, p_ned_m, v_ned_m_s)
 
 
 def approach_step(

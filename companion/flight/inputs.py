@@ -82,11 +82,12 @@ class SetpointAction(NamedTuple):
     t_s: float  # autopilot time of the control step, s
     omega_frd_rad_s: tuple[float, float, float]
     thrust_norm: float  # thrust_n / vehicle.thrust_max_n, in [0, 1]
-    cause: str  # initial, trigger, thrust, keepalive, entry
+    cause: str  # initial, trigger, thrust, keepalive, entry, safety
 
 
 class CommandAction(NamedTuple):
-    """A command for the session: "offboard" (DO_SET_MODE 1, 6), "arm", "land" (1, 4, 6)."""
+    """A command for the session: "offboard" (DO_SET_MODE 1, 6), "arm", "land" (1, 4, 6),
+    "hold" (1, 4, 3: AUTO.LOITER, after a safety trip)."""
 
     name: str
 

@@ -39,6 +39,7 @@ class TargetRef(NamedTuple):
     p_ned_m: Vec3
     v_ned_m_s: Vec3  # best estimate (conditioner, or report differences when raw)
     v_for_controller: Vec3 | None  # Measurement.v_ref_ned_m_s: None lets (20) estimate it
+    a_ned_m_s2: Vec3 = ZERO3  # the conditioner's acceleration (for extrapolating over a delay)
 
 
 class ReferenceTracker:
@@ -114,7 +115,7 @@ class ReferenceTracker:
             return None
         if self._kp is not None:
             self._cond, p, v = reference_at(self._kp, self._cond, t_s)
-            return TargetRef(p, v, v if self._use_kf_velocity else None)
+            return TargetRef(p, v, v if self._use_kf_velocity else None, self._cond.a_s)
         p = self._raw[1]
         v = ZERO3
         if self._raw_prev is not None:

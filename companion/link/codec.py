@@ -1,4 +1,10 @@
-"""Sans-I/O MAVLink 2 codec around pymavlink's generated ``common`` dialect.
+"""Sans-I/O MAVLink 2 codec around pymavlink's generated ``development`` dialect.
+
+Why ``development``: it is the dialect PX4 is built with (``MAVLINK_DIALECT "development"`` in
+PX4's mavlink module: ``common`` plus the messages still being standardised), so PX4's
+CURRENT_MODE (436) and AVAILABLE_MODES (435), which ``common`` lacks, decode instead of being
+dropped as ``unknown_msgid``.  Every ``common`` message is in it unchanged (same ids, fields and
+CRC_EXTRA), so nothing else changes on the wire.
 
 Why a wrapper: pymavlink's generated ``MAVLink`` class encodes and decodes without any
 file or socket, but (a) only ``send()`` advances ``seq``, so a sans-I/O user must own
@@ -24,7 +30,7 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Any
 
-from pymavlink.dialects.v20 import common as dialect
+from pymavlink.dialects.v20 import development as dialect
 
 __all__ = [
     "BAD_KINDS",

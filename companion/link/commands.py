@@ -5,6 +5,11 @@ outstanding commands with the same id (several SET_MESSAGE_INTERVAL requests, sa
 could not be told apart. Commands of one id therefore queue behind each other; an
 intent that supersedes the previous one (arm, then disarm) replaces the queue instead.
 
+Duplicate ACKs: PX4 answers one DO_SET_MODE with two identical COMMAND_ACKs (measured on PX4
+SITL, 2 ms apart).  The first is final and ends the command; the second finds nothing pending.
+:meth:`Commander.is_duplicate` recognises it (same command, same result, within a window of
+the final one) so the session can drop it quietly instead of counting an ``unexpected_ack``.
+
 Sans-I/O like the session: methods take ``now_s`` and return the COMMAND_LONG messages
 to transmit and the events to report; nothing is sent from here.
 """
@@ -55,7 +60,9 @@ class Commander:
     retry_s: float = 0.5
     attempts: int = 5
     in_progress_timeout_s: float = 5.0
+    duplicate_window_s: float = 1.0  # an ACK repeating a final one this soon is a duplicate, s
     queues: dict[int, deque[PendingCommand]] = field(default_factory=dict)
+    finals: dict[int, tuple[int, float]] = field(default_factory=dict)  # command -> (result, at s)
 
     def submit(
         self, command: int, params: Sequence[float], now_s: float, *, replace: bool = True
@@ -83,6 +90,16 @@ class Commander:
         """True if a command with this id is waiting for its ACK."""
         return bool(self.queues.get(command))
 
+    def is_duplicate(self, command: int, result: int, now_s: float) -> bool:
+        """True if this ACK repeats the final ACK of ``command`` (same result) within the window.
+
+        Only meaningful when nothing of that id is pending (:meth:`expects` is False); an ACK
+        with another result, or later than the window, is no duplicate.
+        """
+        final = self.finals.get(command)
+        return final is not None and final[0] == result and \
+            0.0 <= now_s - final[1] <= self.duplicate_window_s
+
     def tick(self, now_s: float) -> tuple[list[ev.Event], list[Any]]:
         """Retransmit due commands, time out exhausted ones."""
         events: list[ev.Event] = []
@@ -109,6 +126,7 @@ class Commander:
 
     def clear(self) -> None:
         self.queues.clear()
+        self.finals.clear()
 
     def _transmit(self, cmd: PendingCommand, now_s: float) -> Any:
         msg = dialect.MAVLink_command_long_message(
@@ -130,6 +148,7 @@ class Commander:
         if result is None:
             event = ev.CommandTimeout(command, name, cmd.attempts, cmd.params[0])
         else:
+            self.finals[command] = (result, now_s)
             event = ev.CommandAck(
                 command, name, result, result_name(result),
                 result == MAV_RESULT_ACCEPTED, cmd.attempts, cmd.params[0],

@@ -10,6 +10,9 @@ MAV_COMP_ID_ONBOARD_COMPUTER; streams requested with MAV_CMD_SET_MESSAGE_INTERVA
 COMMAND_LONG retried until a final COMMAND_ACK; DO_SET_MODE with unshifted
 main/sub mode; SET_ATTITUDE_TARGET with type_mask 128 (ATTITUDE_IGNORE, thrust used);
 reboot detection from time_boot_ms; and the rule that nothing non-finite leaves.
+PX4's habits: streams the flight never reads are switched off (``SessionConfig.streams_off``,
+SET_MESSAGE_INTERVAL -1), and the second, identical COMMAND_ACK PX4 sends for a DO_SET_MODE is
+dropped quietly (counted in ``duplicate_acks``, not as an ``unexpected_ack``).
 
 Driving it (the app does this; ``link`` is a ``companion.io.udp.UdpLink``)::
 
@@ -81,7 +84,7 @@ class OffboardSession:
         self._reboot_latched = False
         self._commands = Commander(
             cfg.autopilot_sysid or 0, cfg.autopilot_compid, cfg.command_retry_s,
-            cfg.command_attempts, cfg.command_in_progress_timeout_s,
+            cfg.command_attempts, cfg.command_in_progress_timeout_s, cfg.duplicate_ack_window_s,
         )
         self._streams_requested_s: float | None = None
         self._stream_seen_s: dict[int, float] = {}
@@ -91,6 +94,7 @@ class OffboardSession:
         self._warn_pending: dict[str, int] = {}
         self._warn_last_s: dict[str, float] = {}
         self.setpoints_sent = 0
+        self.duplicate_acks = 0  # repeats of a final COMMAND_ACK, dropped (PX4 sends two per mode)
 
     # ================================================================ driver API
     def receive_datagram(self, data: bytes, now_s: float) -> ReceiveResult:
@@ -313,8 +317,12 @@ class OffboardSession:
             self._emit(msg, f"command:{command_name(int(msg.command))}")
 
     def _request_streams(self, now_s: float) -> None:
+        """The wanted streams first (the flight waits for them), then the unused ones off."""
         self._commands.cancel(MAV_CMD_SET_MESSAGE_INTERVAL)
-        for msgid, interval_us in self.config.streams_us:
+        requests = list(self.config.streams_us)
+        listed = {m for m, _ in requests}
+        requests += [(m, -1) for m in self.config.streams_off if m not in listed]
+        for msgid, interval_us in requests:
             self._command(MAV_CMD_SET_MESSAGE_INTERVAL, (float(msgid), float(interval_us)), now_s)
         self._streams_requested_s = now_s
 
@@ -439,7 +447,10 @@ class OffboardSession:
             self._counts["ack_for_other"] = self._counts.get("ack_for_other", 0) + 1
             return
         if not self._commands.expects(command):
-            self._reject("unexpected_ack")
+            if self._commands.is_duplicate(command, result, now_s):
+                self.duplicate_acks += 1  # PX4's second ACK of one DO_SET_MODE: not an error
+            else:
+                self._reject("unexpected_ack")
         else:
             self._command_results(self._commands.on_ack(command, result, now_s))
 

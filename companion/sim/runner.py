@@ -15,10 +15,11 @@ from typing import Callable
 import numpy as np
 
 from companion.config import Config
+from companion.core import predictor as pr
 from companion.core.conditioning import add_report, initial_conditioner, reference_at
 from companion.core.controller import Measurement, init_state, step
 from companion.core.fuzzy import theta_norm
-from companion.params import conditioner_params, controller_params
+from companion.params import conditioner_params, controller_params, predictor_params
 from companion.sim.reference import ReportSettings, ReportStream, paper_reference
 from sitl_mock import dynamics
 
@@ -85,12 +86,19 @@ def run(
     )
     cp = controller_params(cfg)
     kp = conditioner_params(cfg)
+    pp = predictor_params(cfg)
+    pst = pr.initial_state()
+    force_hat: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    prev_out = None  # the previous step's output (the observer's p_d_dot for the extrapolation)
     use_kf_velocity = kp is not None and cfg.conditioning.velocity_source == "conditioner"
     cond = initial_conditioner()
     held_ref: tuple[float, float, float] | None = None
     x = dynamics.initial_state(sim.p0_ned_m, sim.v0_ned_m_s)
     m_o, m_true = cp.m_o_kg, pc.mass_kg
     rate_tau = pc.rate_tau_s
+    thrust_tau = pc.thrust_tau_s
+    drag = pc.drag_n_per_m_s
+    thr_act = 0.0
     delay_steps = int(round(uplink_delay_s / dt))
     if delay_steps < 0:
         raise ValueError(f"uplink delay must be >= 0, got {uplink_delay_s}")
@@ -119,7 +127,14 @@ def run(
             cond, p_ref, v_cond = reference_at(kp, cond, t)
             if use_kf_velocity:
                 v_ref = v_cond
-        meas = Measurement(x.p_ned_m, x.v_ned_m_s, x.r_body_to_ned, p_ref, v_ref)
+        meas = Measurement(x.p_ned_m, x.v_ned_m_s, x.r_body_to_ned, p_ref, v_ref,
+                           a_ref_ned_m_s2=cond.a_s if kp is not None else (0.0, 0.0, 0.0))
+        if pp is not None:
+            pst = pr.advance(pp, pst, t)
+            a_ref = cond.a_s if kp is not None else (0.0, 0.0, 0.0)
+            v_ext = v_ref if v_ref is not None else (
+                prev_out.p_ref_dot_hat_m_s if prev_out is not None else (0.0, 0.0, 0.0))
+            meas = pr.predicted_measurement(pp, pst, meas, v_ext, a_ref, force_hat)
         if state is None:
             state = init_state(cp, meas, t)
             state, out = step(cp, state, meas, 0.0)
@@ -129,6 +144,11 @@ def run(
             t0 = time.perf_counter_ns()
             state, out = step(cp, state, meas, dt)
             step_ns.append(time.perf_counter_ns() - t0)
+        prev_out = out
+        if pp is not None:
+            force_hat = tuple(out.d_hat_n[i] + out.varpi_theta_n[i] for i in range(3))  # type: ignore[assignment]
+            if out.transmit:
+                pst = pr.record_command(pst, pr.Command(t, out.omega_frd_rad_s, out.thrust_n))
         pd = paper_reference(cfg.reference, t)
         p = x.p_ned_m
         ep = (p[0] - pd[0], p[1] - pd[1], p[2] - pd[2])
@@ -166,12 +186,18 @@ def run(
                 thrust_cmd, omega_cmd = pending[0]
                 if len(pending) > delay_steps:
                     pending.pop(0)
+            if thrust_tau > 0.0:  # the motors: first-order lag of the thrust
+                thr_act += (1.0 - math.exp(-dt / thrust_tau)) * (thrust_cmd - thr_act)
+                thrust_cmd = thr_act
             if rate_tau > 0.0:  # the vehicle's rate loop: first-order lag towards the command
                 c = 1.0 - math.exp(-dt / rate_tau)
                 om = tuple(om[i] + c * (omega_cmd[i] - om[i]) for i in range(3))
             else:
                 om = omega_cmd
             x = dynamics.step(plant_p, x, thrust_cmd, om, dt, rng_plant)
+            if drag > 0.0:  # linear drag (PX4 SIH's SIH_KDV), applied over the step
+                c_d = math.exp(-drag / pc.mass_kg * dt)
+                x = x._replace(v_ned_m_s=tuple(c * c_d for c in x.v_ned_m_s))
         if progress is not None and k % 1000 == 0:
             progress(t)
     wall = time.perf_counter() - wall0

@@ -17,6 +17,7 @@ from companion.link.codec import MavlinkCodec
 from companion.link.codec import dialect as d
 from companion.link.px4 import encode_custom_mode
 from companion.link.session import OffboardSession
+from companion.link.session_config import SessionConfig
 from companion.recorder import open_recorder
 
 
@@ -96,7 +97,9 @@ def test_driver_loop_over_loopback(tmp_path: Path) -> None:
     events, received = asyncio.run(run())
     assert any(isinstance(e, ev.AutopilotConnected) for e in events)
     acks = [e for e in events if isinstance(e, ev.CommandAck)]
-    assert len(acks) == 5 and all(a.accepted for a in acks)
+    cfg = SessionConfig()  # every stream request (wanted ones, then the unused ones off) is ACKed
+    assert len(acks) == len(cfg.streams_us) + len(cfg.streams_off)
+    assert all(a.accepted for a in acks)
     assert any(isinstance(e, ev.LocalPosition) for e in events)
     types = {m.get_type() for m in received}
     assert {"HEARTBEAT", "COMMAND_LONG", "SET_ATTITUDE_TARGET"} <= types

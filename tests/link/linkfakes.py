@@ -51,7 +51,7 @@ def connected_session(config: SessionConfig | None = None) -> tuple[OffboardSess
     px4 = FakePx4()
     session.tick(0.0)
     session.receive_datagram(px4.heartbeat(), 0.01)
-    for _ in range(len(session.config.streams_us)):
+    while session.pending_commands(511):  # the wanted streams, then the unused ones off
         session.receive_datagram(px4.ack(511), 0.02)
     session.events()
     session.datagrams_to_send()

@@ -10,6 +10,7 @@ from companion.link import events as ev
 from companion.link.codec import MavlinkCodec
 from companion.link.codec import dialect as d
 from companion.link.session import OffboardSession, SessionConfig
+from companion.link.session_config import DEFAULT_STREAMS_OFF
 from tests.link.linkfakes import FakePx4, connected_session, of_type
 
 
@@ -113,7 +114,7 @@ def test_streams_are_requested_one_at_a_time_after_the_heartbeat() -> None:
     px4.decode_sent(session)
     session.receive_datagram(px4.heartbeat(), 0.1)
     requested = []
-    for _ in range(10):
+    for _ in range(100):
         sent = [m for m in px4.decode_sent(session) if m.get_type() == "COMMAND_LONG"]
         if not sent:
             break
@@ -121,11 +122,13 @@ def test_streams_are_requested_one_at_a_time_after_the_heartbeat() -> None:
         assert cmd.command == 511 and (cmd.target_system, cmd.target_component) == (1, 1)
         requested.append((int(cmd.param1), cmd.param2))
         session.receive_datagram(px4.ack(511), 0.2)
-    rates = dict(requested)
-    assert set(rates) == {32, 31, 242, 49, 245}
+    wanted, off = requested[:5], requested[5:]
+    rates = dict(wanted)
+    assert set(rates) == {32, 31, 242, 49, 245}  # first what the flight waits for
     assert rates[32] <= 10_000 and rates[31] <= 10_000  # >= 100 Hz
+    assert off == [(m, -1.0) for m in DEFAULT_STREAMS_OFF]  # then the unused ones switched off
     acks = of_type(session.events(), ev.CommandAck)
-    assert len(acks) == 5 and all(a.accepted for a in acks)
+    assert len(acks) == 5 + len(DEFAULT_STREAMS_OFF) and all(a.accepted for a in acks)
 
 
 def test_silent_fast_stream_is_requested_again() -> None:

@@ -1,0 +1,488 @@
+"""``compare.py --autopilot px4``: the same methods against a real PX4 SITL (SIH quadrotor).
+
+    python benchmarks/compare.py --autopilot px4 [--duration S] [--speed N] [--config F]
+                                 [--methods event,periodic_20,periodic_50,position_20] [--json]
+
+Every method flies against its own fresh PX4 (``tests/px4/sitl.py``: ``run-px4 --speed N`` in a
+private network + mount namespace, instance 0, waited to "Ready for takeoff"), one after the
+other.  PX4 has no moving target, so every row flies the paper's (40) at altitude on PX4's clock:
+
+* ``event``, ``periodic_<hz>``: ``companion run --reference builtin`` with ``--config`` (default
+  configs/px4_sitl.toml, as it is; periodic rows: a config that ``extends`` it and sets
+  ``[trigger] transmit = "periodic"``);
+* ``position_20``: benchmarks/position_baseline.py ``--reference builtin``: (40) of the same
+  config at PX4's time_boot_ms, SET_POSITION_TARGET_LOCAL_NED (position only) at 20 Hz, PX4's
+  own position controller flies it; ``position_ff_20`` (extra) adds the exact velocity of (40).
+
+Beside each flight, in the same namespace, tests/px4/observer.py on PX4's GCS link asks for SIH's
+ground truth HIL_STATE_QUATERNION (50 Hz), GPS_GLOBAL_ORIGIN and HOME_POSITION, and records
+LOCAL_POSITION_NED at 10 Hz; the flight client starts once it has ``AT_REST_S`` of truth.
+
+Metrics, one rule for every row (autopilot time; p_d(t) = (40) of ``[reference]`` +
+``flight.reference_offset_ned_m``, the path itself, not the companion's conditioned copy):
+
+* ``rmse_est_m``, ``max_est_m``: ||p - p_d|| of PX4's estimate (LOCAL_POSITION_NED of the
+  flight's own tlog) over [tracking start + 5 s, tracking end];
+* ``rmse_true_m``, ``max_true_m``: the same of SIH's truth.  Truth (lat/lon/alt) is projected
+  about GPS_GLOBAL_ORIGIN (EKF2's origin, the frame of LOCAL_POSITION_NED; PX4's azimuthal
+  equidistant projection) and put on the clock of the newest GCS-link LOCAL_POSITION_NED /
+  ATTITUDE time_boot_ms (SIH leaves time_usec at 0).  At rest the two frames still differ by
+  tens of cm (the origin is one noisy GPS fix, height is baro-based), so the mean
+  truth - estimate over the ``AT_REST_S`` before arming (``truth_offset_ned_m``) is removed:
+  p_d is flown in the estimate's frame as it was at take-off, and any drift of the estimate
+  after that counts as error.  ``rmse_true_raw_m`` is without that correction;
+  ``est_vs_true_rms_m`` is ||estimate - corrected truth|| while tracking (per axis:
+  ``est_vs_true_rms_ned_m``): the floor of any controller that flies on PX4's estimate (SIH's GPS
+  has correlated, random-walk position noise, 1.5x vertically; EKF2 follows it);
+* ``setpoints_per_s``, ``bytes_per_s``, ``uplink_bytes_per_s``, ``share_57600``: as on the mock
+  (compare.py), from the tlog, over [tracking start, tracking end];
+* ``max_tilt_deg`` (estimate: ATTITUDE_QUATERNION of the tlog) and ``max_tilt_true_deg`` (truth quaternion)
+  from the first armed heartbeat to tracking end.
+
+``ok``: the flight ended as it should (companion: exit 0, landed, no offboard failsafe; baseline:
+landed and disarmed), it tracked for ``--duration`` and SIH's true tilt stayed below
+``FLIPPED_DEG``.
+
+Headline: position_20's RMSE over event's (estimate and truth) and event's setpoint bytes over
+position_20's; the issue's bar: >= 15x better at <= 0.5x the bytes.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import struct
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from compare import (  # noqa: I001 - benchmarks/ on sys.path (compare.py)
+    BASELINE,
+    LINK_57600_B_S,
+    ROOT,
+    SETPOINT_MSGIDS,
+    SETTLE_S,
+    Method,
+    track_window,
+    uplink_on_autopilot_clock,
+)
+
+from companion.config import Config, load_config
+from companion.sim.reference import paper_reference
+from companion.tlog import scan_tlog
+
+PX4_CONFIG = ROOT / "configs" / "px4_sitl.toml"
+TRUTH_HZ = 50.0  # HIL_STATE_QUATERNION asked for at this rate, Hz
+CLOCK_HZ = 100.0  # observer --mode-hz: its clock (GCS-link LOCAL_POSITION_NED) at this rate, Hz
+AT_REST_S = 2.0  # truth - estimate offset: mean over this long before arming, s (autopilot time)
+OBSERVER_WAIT_S = 60.0  # wall seconds to wait for the observer's origin and AT_REST_S of truth
+FLIGHT_MARGIN_S = 120.0  # simulated s a flight may take beyond --duration (take-off, landing)
+LPN, ATTITUDE_QUATERNION = 32, 31  # msgids; both clients get both (the companion drops ATTITUDE)
+LPN_FMT = "<I6f"  # time_boot_ms, x y z vx vy vz
+ATT_Q_FMT = "<I4f3f"  # time_boot_ms, q1..q4 (w x y z), body rates
+AUTOPILOT = (1, 1)
+TRACK_SLACK_S = 0.1  # a row must have tracked --duration less this, s (autopilot time)
+FLIPPED_DEG = 90.0  # a row whose true tilt passed this is not ok, however it ended, deg
+
+PX4_METHODS: tuple[Method, ...] = (
+    Method("event", "companion run, --config as it is (rule (36)), builtin (40)"),
+    Method("periodic_20", "the same controller, SET_ATTITUDE_TARGET every 50 ms",
+           trigger={"transmit": "periodic", "periodic_hz": 20.0}),
+    Method("periodic_50", "the same controller, SET_ATTITUDE_TARGET every 20 ms",
+           trigger={"transmit": "periodic", "periodic_hz": 50.0}),
+    Method(BASELINE, "SET_POSITION_TARGET_LOCAL_NED of (40) at 20 Hz, PX4's position control",
+           position_hz=20.0),
+    Method("position_ff_20", "position_20 + the exact velocity of (40) as feed-forward",
+           position_hz=20.0, velocity_ff=True, extra=True),
+)
+PX4_DEFAULT = ("event", "periodic_20", "periodic_50", BASELINE)
+
+
+# ------------------------------------------------------------------ flying
+def derived_config(base: Path, m: Method, folder: Path) -> Path:
+    """``base`` itself, or a TOML in ``folder`` that extends it with ``m``'s sections."""
+    if not m.trigger and not m.flight:
+        return base
+    lines = [f"extends = {json.dumps(str(base.resolve()))}",
+             f"# compare.py --autopilot px4: {m.name}"]
+    for section, values in (("trigger", m.trigger), ("flight", m.flight)):
+        if values:
+            lines.append(f"[{section}]")
+            lines += [f"{k} = {json.dumps(v)}  # set by compare.py ({m.name})" for k, v in values.items()]
+    path = folder / f"{m.name}.toml"
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    load_config(path)  # refused here, not inside the namespace
+    return path
+
+
+def _wait_observer(path: Path, proc: Any) -> str | None:
+    """Wait until the observer has the origin and AT_REST_S of truth; None, or why not."""
+    deadline = time.monotonic() + OBSERVER_WAIT_S
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            return f"observer exited ({proc.returncode})"
+        recs = _records(path)
+        truth = [r["t_ms"] for r in recs if r.get("k") == "truth" and r.get("t_ms") is not None]
+        if any(r.get("k") == "origin" for r in recs) and truth and \
+                truth[-1] - truth[0] >= (AT_REST_S + 0.5) * 1e3:
+            return None
+        time.sleep(0.2)
+    return f"observer: no origin / truth within {OBSERVER_WAIT_S:g} s"
+
+
+def _last_json(text: str) -> dict[str, Any] | None:
+    """The companion's summary (last line) or the baseline's (the whole, indented, output)."""
+    for chunk in (text, *reversed(text.strip().splitlines())):
+        try:
+            out = json.loads(chunk)
+        except ValueError:
+            continue
+        if isinstance(out, dict):
+            return out
+    return None
+
+
+def fly_px4(m: Method, config: Path, duration_s: float, speed: float, folder: Path) -> dict[str, Any]:
+    """One method against a fresh PX4 + observer; the files it left (paths) and how it ended."""
+    from tests.px4.sitl import px4_sitl
+
+    folder.mkdir(parents=True, exist_ok=True)
+    cfg_path = derived_config(config, m, folder)
+    obs_path = folder / "observer.jsonl"
+    timeout_s = 60.0 + (duration_s + FLIGHT_MARGIN_S) / speed
+    if m.position_hz is not None:
+        argv = [sys.executable, str(ROOT / "benchmarks" / "position_baseline.py"), "--listen",
+                "14540", "--send", "14580", "--reference", "builtin", "--config", str(cfg_path),
+                "--rate", f"{m.position_hz:g}", "--duration", f"{duration_s:g}", "--out",
+                str(folder), "--stem", m.name, "--wall-timeout", f"{timeout_s:g}"]
+        argv += ["--velocity-ff"] if m.velocity_ff else []
+    else:
+        argv = [sys.executable, "-m", "companion", "run", "--target", "udp:127.0.0.1:14540",
+                "--config", str(cfg_path), "--reference", "builtin", "--duration",
+                f"{duration_s:g}", "--log", str(folder), "--json", "--quiet"]
+    with px4_sitl(speed=speed, log_dir=folder, keep=[config.resolve().parent]) as run:
+        obs = run.observer(obs_path, "--truth-hz", f"{TRUTH_HZ:g}", "--mode-hz", f"{CLOCK_HZ:g}",
+                           "--origin")
+        why = _wait_observer(obs_path, obs)
+        if why is not None:
+            return {"ok": False, "reason": why, "observer": str(obs_path)}
+        proc = run.ns.run(argv, timeout_s=timeout_s + 30.0)
+    summary = _last_json(proc.stdout or "") or {}
+    out: dict[str, Any] = {"observer": str(obs_path), "config_flown": str(cfg_path),
+                           "rc": proc.returncode, "summary": summary}
+    if not summary:
+        return {**out, "ok": False, "reason": f"no JSON from the client (rc {proc.returncode}): "
+                f"{(proc.stderr or '').strip()[-400:]}"}
+    out["tlog"] = summary.get("tlog")
+    if m.position_hz is not None:
+        out.update(ok=bool(summary.get("ok")), reason=summary.get("reason"),
+                   track=(summary.get("track_start_s"), summary.get("track_end_s")))
+    else:
+        side = summary.get("sidecar")
+        landed, failsafes = summary.get("landed"), summary.get("offboard_failsafes")
+        out.update(ok=proc.returncode == 0 and landed is True and not failsafes,
+                   reason=summary.get("reason"),
+                   track=track_window(Path(side)) if side else (None, None))
+    return out
+
+
+# ------------------------------------------------------------------ reading the files
+def _records(path: Path) -> list[dict[str, Any]]:
+    out = []
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError:
+        return out
+    for line in text.splitlines():
+        try:
+            out.append(json.loads(line))
+        except ValueError:
+            continue  # a line being written
+    return out
+
+
+def tlog_series(tlog: Path, msgid: int, fmt: str) -> np.ndarray:
+    """The autopilot's ``msgid`` frames of ``tlog`` decoded with ``fmt`` (MAVLink 2 payloads,
+    zero-truncation undone), shape (k, fields), in tlog order."""
+    scan = scan_tlog(tlog)
+    sel = np.flatnonzero((scan.msgid == msgid) & (scan.sysid == AUTOPILOT[0])
+                         & (scan.compid == AUTOPILOT[1]) & ~scan.mavlink1)
+    size = struct.calcsize(fmt)
+    rows = []
+    for i in sel:
+        off = int(scan.frame_offset[i])
+        n = scan.data[off + 1]
+        payload = scan.data[off + 10: off + 10 + n]
+        rows.append(struct.unpack(fmt, payload.ljust(size, b"\0")[:size]))
+    return np.array(rows, dtype=np.float64).reshape(-1, len(struct.unpack(fmt, bytes(size))))
+
+
+def reference(cfg: Config, t_s: np.ndarray) -> np.ndarray:
+    """p_d(t) (m, NED), shape (k, 3): (40) of ``[reference]`` + flight.reference_offset_ned_m."""
+    off = cfg.flight.reference_offset_ned_m
+    return np.array([[paper_reference(cfg.reference, float(t))[i] + off[i] for i in range(3)]
+                     for t in t_s]).reshape(-1, 3)
+
+
+def observer_truth(obs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Truth of boot 0 about GPS_GLOBAL_ORIGIN: ``t_s`` (k,), ``p_ned_m`` (k, 3), ``tilt_deg``
+    (k,); the origin; the observer's LOCAL_POSITION_NED ``lpn_t_s``, ``lpn_ned_m``; arming."""
+    from sitl_mock.geo import lla_to_ned
+
+    origin = next((r for r in obs if r["k"] == "origin" and r.get("boot") == 0), None)
+    if origin is None:
+        raise ValueError("no GPS_GLOBAL_ORIGIN from the observer")
+    o = (origin["lat_e7"] * 1e-7, origin["lon_e7"] * 1e-7, origin["alt_mm"] * 1e-3)
+    truth = [r for r in obs if r["k"] == "truth" and r.get("boot") == 0 and r["t_ms"] is not None]
+    p = np.array([lla_to_ned(r["lat_e7"] * 1e-7, r["lon_e7"] * 1e-7, r["alt_mm"] * 1e-3, *o)
+                  for r in truth]).reshape(-1, 3)
+    q = np.array([r["q"] for r in truth]).reshape(-1, 4)
+    r22 = 1.0 - 2.0 * (q[:, 1] ** 2 + q[:, 2] ** 2)  # body z . world z
+    lpn = [r for r in obs if r["k"] == "lpn" and r.get("boot") == 0 and "x" in r]
+    armed = next((r["t_ms"] * 1e-3 for r in obs if r["k"] == "hb" and r.get("armed")
+                  and r.get("boot") == 0 and r["t_ms"] is not None), None)
+    return {"t_s": np.array([r["t_ms"] * 1e-3 for r in truth]), "p_ned_m": p,
+            "tilt_deg": np.degrees(np.arccos(np.clip(r22, -1.0, 1.0))),
+            "lpn_t_s": np.array([r["t_ms"] * 1e-3 for r in lpn]),
+            "lpn_ned_m": np.array([[r["x"], r["y"], r["z"]] for r in lpn]).reshape(-1, 3),
+            "origin": o, "armed_s": armed}
+
+
+def _rmse_max(e: np.ndarray) -> tuple[float | None, float | None]:
+    return (float(np.sqrt(np.mean(e ** 2))), float(e.max())) if e.size else (None, None)
+
+
+def _tilts(tlog: Path, tr: dict[str, Any], t_from: float, t_to: float) -> dict[str, float | None]:
+    """Largest tilt over [t_from, t_to] of PX4's estimate (the tlog's ATTITUDE_QUATERNION) and of
+    SIH's truth (the observer's quaternion), deg."""
+    att = tlog_series(tlog, ATTITUDE_QUATERNION, ATT_Q_FMT)
+    ta = att[:, 0] * 1e-3
+    aw = (ta >= t_from) & (ta <= t_to)
+    r22 = 1.0 - 2.0 * (att[aw, 2] ** 2 + att[aw, 3] ** 2)  # body z . NED down
+    qw = (tr["t_s"] >= t_from) & (tr["t_s"] <= t_to)
+    return {"max_tilt_deg": float(np.degrees(np.arccos(np.clip(r22, -1.0, 1.0))).max())
+            if aw.any() else None,
+            "max_tilt_true_deg": float(tr["tilt_deg"][qw].max()) if qw.any() else None}
+
+
+def _link(tlog: Path, t0: float, t1: float) -> dict[str, Any]:
+    """Setpoints and bytes we sent over [t0, t1] of autopilot time (compare.py's rule)."""
+    up = uplink_on_autopilot_clock(tlog)
+    t, ids, nbytes = up["t_s"], up["msgid"], up["bytes"]
+    assert isinstance(t, np.ndarray) and isinstance(ids, np.ndarray) and isinstance(nbytes, np.ndarray)
+    inside = (t >= t0) & (t <= t1)
+    sp = inside & np.isin(ids, SETPOINT_MSGIDS)
+    span = t1 - t0
+    out: dict[str, Any] = {"speed_measured": up["speed"]}
+    if span > 0:
+        out.update(setpoints_per_s=float(sp.sum() / span), bytes_per_s=float(nbytes[sp].sum() / span),
+                   uplink_bytes_per_s=float(nbytes[inside].sum() / span),
+                   share_57600=float(nbytes[sp].sum() / span) / LINK_57600_B_S)
+    if sp.any():
+        out["setpoint_frame_bytes"] = float(nbytes[sp].mean())
+    return out
+
+
+def metrics_px4(f: dict[str, Any], cfg: Config) -> dict[str, Any]:
+    """The row of one PX4 flight (None where the flight gave nothing to measure).  A flight that
+    never tracked still gets its tilts, from arming to its last telemetry."""
+    row: dict[str, Any] = {k: None for k in (
+        "rmse_est_m", "max_est_m", "rmse_true_m", "max_true_m", "rmse_true_raw_m",
+        "est_vs_true_rms_m", "truth_offset_ned_m", "setpoints_per_s", "bytes_per_s",
+        "uplink_bytes_per_s", "share_57600", "setpoint_frame_bytes", "max_tilt_deg",
+        "max_tilt_true_deg", "tracking_s", "speed_measured")}
+    if not f.get("tlog") or not f.get("observer"):
+        return row
+    tlog = Path(f["tlog"])
+    try:
+        tr = observer_truth(_records(Path(f["observer"])))
+    except ValueError as exc:  # no origin: the estimate's figures alone
+        row["truth_error"] = str(exc)
+        tr = {"t_s": np.zeros(0), "p_ned_m": np.zeros((0, 3)), "tilt_deg": np.zeros(0),
+              "lpn_t_s": np.zeros(0), "lpn_ned_m": np.zeros((0, 3)), "armed_s": None}
+    lpn = tlog_series(tlog, LPN, LPN_FMT)
+    t_lpn = lpn[:, 0] * 1e-3
+    t0, t1 = f.get("track", (None, None))
+    armed = tr["armed_s"] if tr["armed_s"] is not None else t0
+    if t0 is None or t1 is None:
+        if armed is not None and t_lpn.size:
+            row.update(_tilts(tlog, tr, armed, float(t_lpn.max())))
+        return row
+    row["tracking_s"] = t1 - t0
+    row.update(_tilts(tlog, tr, armed, t1))
+    row.update(_link(tlog, t0, t1))
+    w0 = t0 + SETTLE_S
+    inw = (t_lpn >= w0) & (t_lpn <= t1)
+    e = np.linalg.norm(lpn[inw, 1:4] - reference(cfg, t_lpn[inw]), axis=1)
+    row["rmse_est_m"], row["max_est_m"] = _rmse_max(e)
+    row["est_samples"] = int(e.size)
+    # the frames' offset at rest: truth - estimate over the AT_REST_S before arming
+    rest = (tr["lpn_t_s"] >= armed - AT_REST_S - 0.5) & (tr["lpn_t_s"] <= armed - 0.5)
+    trest = (tr["t_s"] >= armed - AT_REST_S - 0.5) & (tr["t_s"] <= armed - 0.5)
+    tw = (tr["t_s"] >= w0) & (tr["t_s"] <= t1)
+    p_true, t_true = tr["p_ned_m"][tw], tr["t_s"][tw]
+    pd = reference(cfg, t_true)
+    row["truth_samples"] = int(t_true.size)
+    row["rmse_true_raw_m"] = _rmse_max(np.linalg.norm(p_true - pd, axis=1))[0]
+    if not (rest.any() and trest.any()):
+        return row
+    offset = tr["p_ned_m"][trest].mean(axis=0) - tr["lpn_ned_m"][rest].mean(axis=0)
+    row["truth_offset_ned_m"] = [round(float(x), 4) for x in offset]
+    row["rmse_true_m"], row["max_true_m"] = _rmse_max(np.linalg.norm(p_true - offset - pd, axis=1))
+    if inw.sum() >= 2:
+        est = np.column_stack([np.interp(t_true, t_lpn[inw], lpn[inw, 1 + i]) for i in range(3)])
+        row["est_vs_true_rms_m"] = _rmse_max(np.linalg.norm(p_true - offset - est, axis=1))[0]
+        d = p_true - offset - est
+        row["est_vs_true_rms_ned_m"] = [round(float(x), 4) for x in np.sqrt(np.mean(d ** 2, axis=0))]
+    return row
+
+
+# ------------------------------------------------------------------ the run
+def run_px4_method(m: Method, config: Path, duration_s: float, speed: float,
+                   log_dir: Path) -> dict[str, Any]:
+    wall0 = time.monotonic()
+    try:
+        f = fly_px4(m, config, duration_s, speed, log_dir / m.name)
+        row = metrics_px4(f, load_config(Path(f.get("config_flown", config))))
+        s = f.get("summary") or {}
+        row.update(ok=f["ok"], reason=f.get("reason"), tlog=f.get("tlog"), observer=f.get("observer"),
+                   track_start_s=f.get("track", (None, None))[0],
+                   track_end_s=f.get("track", (None, None))[1])
+        tracked = row.get("tracking_s")
+        if row["ok"] and not (isinstance(tracked, float) and tracked >= duration_s - TRACK_SLACK_S):
+            row.update(ok=False, reason=f"{row['reason']}; but tracked {_fmt(tracked, '.1f')} s "
+                                        f"of {duration_s:g} s")
+        tilt = row.get("max_tilt_true_deg")
+        if isinstance(tilt, float) and tilt > FLIPPED_DEG:  # landed, but not the way it should
+            row.update(ok=False, reason=f"{row['reason']}; but SIH's truth tilted {tilt:.0f} deg")
+        if m.position_hz is None:  # the companion's own figures (against its conditioned p_d)
+            row["companion"] = {k: s.get(k) for k in (
+                "rmse_ep_m", "setpoints_per_s", "max_tilt_deg", "offboard_failsafes", "landed",
+                "sent_by_cause")}
+    except Exception as exc:  # noqa: BLE001 - one failed method must not hide the others
+        row = {"ok": False, "reason": f"{type(exc).__name__}: {exc}"}
+    row["what"] = m.what
+    row["wall_s"] = time.monotonic() - wall0
+    return row
+
+
+def _ratio(a: Any, b: Any) -> float | None:
+    ok = isinstance(a, (int, float)) and isinstance(b, (int, float)) and b
+    return float(a / b) if ok and math.isfinite(a / b) else None
+
+
+def headline_px4(results: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """position_20 RMSE / event RMSE (estimate, truth), event bytes / position_20 bytes."""
+    ev, base = results.get("event", {}), results.get(BASELINE, {})
+    for row in results.values():
+        row["bytes_per_s_ratio_vs_position_20"] = _ratio(row.get("bytes_per_s"), base.get("bytes_per_s"))
+        row["rmse_true_ratio_vs_position_20"] = _ratio(row.get("rmse_true_m"), base.get("rmse_true_m"))
+    head: dict[str, Any] = {
+        "position_20_rmse_est_over_event": _ratio(base.get("rmse_est_m"), ev.get("rmse_est_m")),
+        "position_20_rmse_true_over_event": _ratio(base.get("rmse_true_m"), ev.get("rmse_true_m")),
+        "event_bytes_over_position_20": _ratio(ev.get("bytes_per_s"), base.get("bytes_per_s")),
+    }
+    checks: dict[str, bool] = {}
+    head["both_flights_ok"] = bool(ev.get("ok") and base.get("ok"))
+    if not head["both_flights_ok"]:  # ratios shown, but no verdict on a failed flight
+        head["done_when"] = checks
+        return head
+    for k in ("est", "true"):
+        r = head[f"position_20_rmse_{k}_over_event"]
+        if r is not None:
+            checks[f"event_15x_better_than_position_20_{k}"] = r >= 15.0
+    if head["event_bytes_over_position_20"] is not None:
+        checks["event_at_most_half_the_bytes_of_position_20"] = head["event_bytes_over_position_20"] <= 0.5
+    head["done_when"] = checks
+    return head
+
+
+def run_px4(methods: list[Method], config: Path, duration_s: float, speed: float,
+            log_dir: Path, quiet: bool) -> tuple[dict[str, dict[str, Any]], dict[str, Any]]:
+    results: dict[str, dict[str, Any]] = {}
+    for m in methods:
+        if not quiet:
+            print(f"flying {m.name} against PX4 SITL ...", file=sys.stderr, flush=True)
+        results[m.name] = run_px4_method(m, config, duration_s, speed, log_dir)
+    return results, headline_px4(results)
+
+
+def _fmt(x: Any, spec: str) -> str:
+    return format(x, spec) if isinstance(x, (int, float)) and not isinstance(x, bool) else "-"
+
+
+def print_table_px4(results: dict[str, dict[str, Any]], head: dict[str, Any], args: Any) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title=f"(40) at altitude against PX4 SITL (SIH): --duration {args.duration:g} "
+                    f"--speed {args.speed:g}, config {args.config}; metrics over tracking start "
+                    f"+ {SETTLE_S:g} s .. end, vs the path (40)")
+    cols = ("method", "ok", "rmse est", "max est", "rmse true", "max true", "est-true",
+            "setpoints/s", "setpoint B/s", "uplink B/s", "share 57600", "tilt max",
+            "tilt true", "speed")
+    for col in cols:
+        t.add_column(col, justify="left" if col == "method" else "right")
+    for name, r in results.items():
+        share = r.get("share_57600")
+        t.add_row(name, "yes" if r.get("ok") else "NO", _fmt(r.get("rmse_est_m"), ".3f"),
+                  _fmt(r.get("max_est_m"), ".3f"), _fmt(r.get("rmse_true_m"), ".3f"),
+                  _fmt(r.get("max_true_m"), ".3f"), _fmt(r.get("est_vs_true_rms_m"), ".3f"),
+                  _fmt(r.get("setpoints_per_s"), ".1f"), _fmt(r.get("bytes_per_s"), ".0f"),
+                  _fmt(r.get("uplink_bytes_per_s"), ".0f"),
+                  _fmt(share * 100 if isinstance(share, float) else None, ".1f") + " %",
+                  _fmt(r.get("max_tilt_deg"), ".1f"), _fmt(r.get("max_tilt_true_deg"), ".1f"),
+                  _fmt(r.get("speed_measured"), ".2f"))
+    con = Console(width=220)
+    con.print(t)
+    for name, r in results.items():
+        off = r.get("truth_offset_ned_m")
+        rest = f"truth - estimate at rest {off} m (removed; truth RMSE without that " \
+               f"{_fmt(r.get('rmse_true_raw_m'), '.3f')} m)" if off else "no truth while tracking"
+        con.print(f"{name}: {r.get('reason')}; {rest}"
+                  + (f"; companion's own rmse_ep_m {_fmt(r['companion'].get('rmse_ep_m'), '.3f')}"
+                     if r.get("companion") else ""))
+    con.print("headline: position_20 RMSE / event RMSE = "
+              f"{_fmt(head['position_20_rmse_est_over_event'], '.1f')} (estimate), "
+              f"{_fmt(head['position_20_rmse_true_over_event'], '.1f')} (truth); event B/s / "
+              f"position_20 B/s = {_fmt(head['event_bytes_over_position_20'], '.3f')}; "
+              f"done-when checks: {head['done_when']}")
+
+
+def main(ap: Any, args: Any, argv: list[str] | None) -> int:
+    """compare.py's ``main`` with ``--autopilot px4`` (its parser and parsed arguments)."""
+    if not args.speed > 0 or not args.duration > SETTLE_S:
+        ap.error(f"need --speed > 0 and --duration > {SETTLE_S:g} s")
+    args.config = args.config or PX4_CONFIG
+    known = {m.name: m for m in PX4_METHODS}
+    wanted = [s.strip() for s in args.methods.split(",") if s.strip()] or list(PX4_DEFAULT)
+    unknown = [w for w in wanted if w not in known]
+    if unknown:
+        ap.error(f"unknown methods on PX4 {unknown}; known: {list(known)}")
+    from tests.px4.sitl import unavailable_reason
+
+    reason = unavailable_reason()
+    if reason is not None:
+        print(f"compare.py --autopilot px4: {reason}", file=sys.stderr)
+        return 2
+    load_config(args.config)
+    log_dir = (args.out / "px4" / time.strftime("%Y%m%d-%H%M%S", time.gmtime())).resolve()
+    log_dir.mkdir(parents=True, exist_ok=True)
+    results, head = run_px4([known[w] for w in wanted], args.config, args.duration,
+                           args.speed, log_dir, args.json)
+    doc = {**results, "headline": head,
+           "run": {"autopilot": "px4", "duration_s": args.duration, "speed": args.speed,
+                   "config": str(args.config), "settle_s": SETTLE_S, "at_rest_s": AT_REST_S,
+                   "truth_hz": TRUTH_HZ, "link_57600_b_s": LINK_57600_B_S,
+                   "log_dir": str(log_dir),
+                   "command": " ".join([Path(sys.argv[0]).name,
+                                        *(argv if argv is not None else sys.argv[1:])])}}
+    (log_dir / "compare.json").write_text(json.dumps(doc, indent=1), encoding="utf-8")
+    if args.json:
+        print(json.dumps(doc, indent=1))
+    else:
+        print_table_px4(results, head, args)
+        print(f"logs and compare.json: {log_dir}")
+    return 0 if all(r.get("ok") for r in results.values()) else 1

@@ -1,0 +1,232 @@
+"""State predictor over the vehicle's loop delay (a Smith-predictor style compensator; ours).
+
+Why: the paper's controller assumes the body rates it computes act at once on the state it
+measured.  A real autopilot answers a setpoint after a loop delay D (PX4 + SIH: about 48 ms,
+link, estimator and motors together) and a lag tau; the disturbance observer (27) then sees its
+own late commands as disturbance and the loop diverges at D ~ 50 ms (../shared/DELAY-NOTES.md,
+and measured here: 2.05 m RMSE at 50 ms in process).  The command computed now acts from t + D,
+so the controller should be computing it for the state at t + D.  That state follows from the
+measured one at t through the nominal model, driven by the commands *already sent* (they are
+what the vehicle flies between t and t + D):
+
+    omega_act' = (u_omega(s - D) - omega_act) / tau          (vehicle rate loop, first order)
+    T_act'     = (u_T(s - D) - T_act) / tau_T                (thrust response)
+    R' = R S(omega_act),   v' = g e3 - T_act R e3 / m_o + F_hat / m_o,   p' = v
+
+with ``F_hat`` the controller's current estimate of the force the model lacks (D_hat of (28)
+plus Theta_hat^T varpi of (10)), held over the horizon.  The actual rates and thrust are the
+model's own (a Smith predictor: noise-free, driven by the commands), kept in
+:class:`PredictorState` and advanced to each measurement time by :func:`advance`.
+
+Pure: no clock, time is passed in (autopilot seconds); the state is a value.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+from companion.core.controller import Measurement
+
+Vec3 = tuple[float, float, float]
+Mat3 = tuple[float, float, float, float, float, float, float, float, float]
+ZERO3: Vec3 = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True, slots=True)
+class PredictorParams:
+    """Nominal model of the vehicle's answer to a setpoint."""
+
+    delay_s: float  # D: loop delay from a command to the start of its effect, s
+    rate_tau_s: float  # first-order lag of the body rates, s (0: immediate)
+    thrust_tau_s: float  # first-order lag of the thrust, s (0: immediate)
+    m_o_kg: float  # nominal mass m_o, kg
+    g_m_s2: float  # g, m/s^2
+    horizon_s: float  # prediction horizon (normally D), s
+    substep_s: float = 0.005  # integration step of the prediction, s
+
+    def __post_init__(self) -> None:
+        for name in ("delay_s", "rate_tau_s", "thrust_tau_s", "horizon_s"):
+            if not getattr(self, name) >= 0.0:
+                raise ValueError(f"predictor {name} must be >= 0")
+        if not self.substep_s > 0.0 or not self.m_o_kg > 0.0:
+            raise ValueError("predictor substep_s and m_o_kg must be > 0")
+
+
+class Command(NamedTuple):
+    """A setpoint as sent: autopilot time of the step that decided it, rates, thrust (N)."""
+
+    t_s: float
+    omega_frd_rad_s: Vec3
+    thrust_n: float
+
+
+class PredictorState(NamedTuple):
+    """The vehicle model's rate/thrust at ``t_s`` and the commands that can still act."""
+
+    t_s: float | None
+    omega_act_rad_s: Vec3
+    thrust_act_n: float
+    history: tuple[Command, ...]  # oldest first; the first one is in effect at t_s - D
+
+
+def initial_state() -> PredictorState:
+    """No command sent yet: the vehicle at rest, zero rates and no thrust (on the ground)."""
+    return PredictorState(None, ZERO3, 0.0, ())
+
+
+def record_command(s: PredictorState, cmd: Command) -> PredictorState:
+    """Append a command that was just transmitted (times must not go backwards)."""
+    if s.history and cmd.t_s < s.history[-1].t_s:
+        return s._replace(history=s.history[:-1] + (cmd,))  # same step re-decided: keep newest
+    return s._replace(history=s.history + (cmd,))
+
+
+def _command_at(history: tuple[Command, ...], t_s: float) -> tuple[Vec3, float]:
+    """The command in effect at the vehicle at ``t_s`` (decided at or before t_s - D)."""
+    cur: tuple[Vec3, float] = (ZERO3, 0.0)
+    for c in history:
+        if c.t_s <= t_s + 1e-12:
+            cur = (c.omega_frd_rad_s, c.thrust_n)
+        else:
+            break
+    return cur
+
+
+def _switch_times(history: tuple[Command, ...], delay_s: float, t0: float, t1: float) -> list[float]:
+    """Instants in (t0, t1) at which the command in effect at the vehicle changes."""
+    return [c.t_s + delay_s for c in history if t0 < c.t_s + delay_s < t1]
+
+
+def _lag(x: float, u: float, tau: float, h: float) -> float:
+    return u if tau <= 0.0 else u + (x - u) * math.exp(-h / tau)
+
+
+def _segments(p: PredictorParams, s: PredictorState, t0: float, t1: float,
+              max_h: float) -> list[tuple[float, float]]:
+    """(start, length) pieces of [t0, t1] on which the delayed command is constant."""
+    cuts = [t0, *_switch_times(s.history, p.delay_s, t0, t1), t1]
+    out = []
+    for a, b in zip(cuts, cuts[1:]):
+        n = max(1, int(math.ceil((b - a) / max_h - 1e-9)))
+        h = (b - a) / n
+        out.extend((a + i * h, h) for i in range(n))
+    return out
+
+
+def advance(p: PredictorParams, s: PredictorState, t_s: float) -> PredictorState:
+    """Move the modelled rates and thrust to ``t_s`` and drop commands that can no longer act."""
+    if s.t_s is None:  # the model starts at rest, at the first command (or now)
+        start = min(s.history[0].t_s, t_s) if s.history else t_s
+        s = s._replace(t_s=start)
+    if t_s <= s.t_s:
+        return s
+    om, thr = s.omega_act_rad_s, s.thrust_act_n
+    for a, h in _segments(p, s, s.t_s, t_s, math.inf):
+        u_om, u_t = _command_at(s.history, a + 0.5 * h - p.delay_s)
+        om = (_lag(om[0], u_om[0], p.rate_tau_s, h), _lag(om[1], u_om[1], p.rate_tau_s, h),
+              _lag(om[2], u_om[2], p.rate_tau_s, h))
+        thr = _lag(thr, u_t, p.thrust_tau_s, h)
+    return _prune(p, PredictorState(t_s, om, thr, s.history))
+
+
+def _prune(p: PredictorParams, s: PredictorState) -> PredictorState:
+    assert s.t_s is not None
+    # keep the command in effect at t - D and everything after it
+    cutoff = s.t_s - p.delay_s
+    hist = s.history
+    i = 0
+    while i + 1 < len(hist) and hist[i + 1].t_s <= cutoff:
+        i += 1
+    return s._replace(history=hist[i:]) if i else s
+
+
+def _rotate(r: Mat3, w: Vec3, h: float) -> Mat3:
+    """R exp(S(w) h) by Rodrigues' formula (body-frame rates)."""
+    wx, wy, wz = w[0] * h, w[1] * h, w[2] * h
+    th = math.sqrt(wx * wx + wy * wy + wz * wz)
+    if th < 1e-12:
+        return r
+    a = math.sin(th) / th
+    b = (1.0 - math.cos(th)) / (th * th)
+    # E = I + a K + b K^2 with K = S(w h)
+    k = (0.0, -wz, wy, wz, 0.0, -wx, -wy, wx, 0.0)
+    k2 = tuple(sum(k[3 * i + m] * k[3 * m + j] for m in range(3)) for i in range(3) for j in range(3))
+    e = tuple((1.0 if i % 4 == 0 else 0.0) + a * k[i] + b * k2[i] for i in range(9))
+    return tuple(sum(r[3 * i + m] * e[3 * m + j] for m in range(3))  # type: ignore[return-value]
+                 for i in range(3) for j in range(3))
+
+
+def predict(p: PredictorParams, s: PredictorState, p_ned_m: Vec3, v_ned_m_s: Vec3,
+            r_body_to_ned: Mat3, force_hat_n: Vec3) -> tuple[Vec3, Vec3, Mat3]:
+    """The state at ``s.t_s + horizon_s`` from the one measured at ``s.t_s``.
+
+    ``s`` must have been advanced to the measurement time; ``force_hat_n`` is the modelled
+    force the nominal model lacks (D_hat + Theta_hat^T varpi, N), held.  Returns
+    (p_ned_m, v_ned_m_s, R body->NED, row-major).
+    """
+    if s.t_s is None or p.horizon_s <= 0.0:
+        return p_ned_m, v_ned_m_s, r_body_to_ned
+    t0 = s.t_s
+    inv_m = 1.0 / p.m_o_kg
+    g = p.g_m_s2
+    px, py, pz = p_ned_m
+    vx, vy, vz = v_ned_m_s
+    r = r_body_to_ned
+    om, thr = s.omega_act_rad_s, s.thrust_act_n
+    for a, h in _segments(p, s, t0, t0 + p.horizon_s, p.substep_s):
+        u_om, u_t = _command_at(s.history, a + 0.5 * h - p.delay_s)
+        om1 = (_lag(om[0], u_om[0], p.rate_tau_s, h), _lag(om[1], u_om[1], p.rate_tau_s, h),
+               _lag(om[2], u_om[2], p.rate_tau_s, h))
+        thr1 = _lag(thr, u_t, p.thrust_tau_s, h)
+        w_mid = (0.5 * (om[0] + om1[0]), 0.5 * (om[1] + om1[1]), 0.5 * (om[2] + om1[2]))
+        t_mid = 0.5 * (thr + thr1)
+        r_half = _rotate(r, w_mid, 0.5 * h)  # thrust axis at the middle of the piece
+        ax = (-t_mid * r_half[2] + force_hat_n[0]) * inv_m
+        ay = (-t_mid * r_half[5] + force_hat_n[1]) * inv_m
+        az = (-t_mid * r_half[8] + force_hat_n[2]) * inv_m + g
+        px += (vx + 0.5 * ax * h) * h
+        py += (vy + 0.5 * ay * h) * h
+        pz += (vz + 0.5 * az * h) * h
+        vx, vy, vz = vx + ax * h, vy + ay * h, vz + az * h
+        r = _rotate(r, w_mid, h)
+        om, thr = om1, thr1
+    return (px, py, pz), (vx, vy, vz), r
+
+
+def force_at_vehicle(s: PredictorState, r_body_to_ned: Mat3) -> Vec3:
+    """f = -T_act R e3: the thrust force the model says acts at ``s.t_s`` (for the DO (27))."""
+    t = s.thrust_act_n
+    return (-t * r_body_to_ned[2], -t * r_body_to_ned[5], -t * r_body_to_ned[8])
+
+
+def extrapolate_reference(p_ref_ned_m: Vec3, v_ref_ned_m_s: Vec3, a_ref_ned_m_s2: Vec3,
+                          horizon_s: float) -> tuple[Vec3, Vec3]:
+    """p_d and p_d_dot at ``t + horizon_s`` from their values (and p_d_ddot) at t.
+
+    The controller acts on the state at t + D, so it must track the reference of t + D: leaving
+    it at p_d(t) costs ~6 cm at 100 ms (../shared/DELAY-NOTES.md, point 2).
+    """
+    h = horizon_s
+    p = tuple(p_ref_ned_m[i] + (v_ref_ned_m_s[i] + 0.5 * a_ref_ned_m_s2[i] * h) * h
+              for i in range(3))
+    v = tuple(v_ref_ned_m_s[i] + a_ref_ned_m_s2[i] * h for i in range(3))
+    return p, v  # type: ignore[return-value]
+
+
+def predicted_measurement(p: PredictorParams, s: PredictorState, m: Measurement,
+                          v_ref_ned_m_s: Vec3, a_ref_ned_m_s2: Vec3,
+                          force_hat_n: Vec3) -> Measurement:
+    """The controller's input for a command that acts at ``s.t_s + horizon``.
+
+    ``m`` is the measurement at ``s.t_s`` (``s`` advanced to it); the result carries the
+    predicted p, v, R, the reference extrapolated to the same instant (``v_ref_ned_m_s`` and
+    ``a_ref_ned_m_s2`` are p_d_dot and p_d_ddot at ``s.t_s``), and, for the disturbance observer
+    (27)-(28), the measured velocity and the force the model says acts at ``s.t_s``.
+    """
+    pp, vp, rp = predict(p, s, m.p_ned_m, m.v_ned_m_s, m.r_body_to_ned, force_hat_n)
+    p_ref, v_ref = extrapolate_reference(m.p_ref_ned_m, v_ref_ned_m_s, a_ref_ned_m_s2,
+                                         p.horizon_s)
+    return Measurement(pp, vp, rp, p_ref, v_ref if m.v_ref_ned_m_s is not None else None,
+                       m.v_ned_m_s, force_at_vehicle(s, m.r_body_to_ned), a_ref_ned_m_s2)

@@ -1,0 +1,97 @@
+"""The edge of ``companion identify --target``: fly the identification flight over UDP.
+
+The same wiring as ``companion run`` (companion/app.py): one UDP link, the offboard session,
+the flight recorder (.tlog + .jsonl), and :func:`companion.app.fly` shuttling datagrams; only
+the flight core is :class:`~companion.identify.mission.IdentifyCore`.  Ctrl-C / SIGTERM land.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import signal
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from companion.app import NoAutopilotError, RunError, fly, session_config
+from companion.config import Config
+from companion.identify.hover import HoverGains
+from companion.identify.mission import (
+    ExcitationPlan,
+    IdentifyCore,
+    identification_config,
+    identification_options,
+)
+from companion.io.udp import UdpOpenError, open_udp, parse_udp_url
+from companion.link.session import OffboardSession
+from companion.recorder import open_recorder_in
+
+
+def fly_identification(url: str, cfg: Config, plan: ExcitationPlan, log_dir: Path,
+                       verbose: bool = True, hover: HoverGains | None = HoverGains(),
+                       ) -> tuple[dict[str, Any], bool]:
+    """Fly it; returns (the flight's summary with ``tlog``, ok).  RunError on no autopilot.
+    ``hover`` None: the paper's controller of ``cfg`` holds the hover."""
+    return asyncio.run(_fly(url, cfg, plan, log_dir, verbose, hover))
+
+
+async def _fly(url: str, cfg: Config, plan: ExcitationPlan, log_dir: Path, verbose: bool,
+               hover: HoverGains | None) -> tuple[dict[str, Any], bool]:
+    parse_udp_url(url)  # ValueError: one line
+    cfg = identification_config(cfg)
+    options = identification_options(plan)
+    try:
+        link = await open_udp(url)
+    except UdpOpenError as exc:
+        raise RunError(str(exc)) from None
+    try:
+        stem = "identify-" + time.strftime("%Y%m%d-%H%M%S", time.gmtime())
+        if (log_dir / f"{stem}.tlog").exists():  # two identifications within a second
+            stem += f"-{time.monotonic_ns() % 1_000_000:06d}"
+        try:
+            recorder = open_recorder_in(log_dir, stem)
+        except OSError as exc:
+            raise RunError(f"cannot write the flight log in {log_dir}: {exc}") from None
+        core = IdentifyCore(cfg, options, plan, hover)
+        session = OffboardSession(session_config(cfg))
+        stop = asyncio.Event()
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                loop.add_signal_handler(sig, stop.set)
+            except (NotImplementedError, RuntimeError):  # pragma: no cover - not main thread
+                pass
+
+        def say(text: str) -> None:
+            if verbose:
+                print(f"companion identify: {text}", file=sys.stderr, flush=True)
+
+        fl = cfg.flight
+        hard = fl.connect_timeout_s + 10.0 + 10 * (options.approach_timeout_s + fl.land_timeout_s)
+        try:
+            stats = await fly(link, session, core, recorder, stop,
+                              connect_timeout_s=fl.connect_timeout_s, say=say,
+                              hard_timeout_s=hard)
+        except NoAutopilotError as exc:
+            raise RunError(str(exc)) from None
+        finally:
+            recorder.close()
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                try:
+                    loop.remove_signal_handler(sig)
+                except (NotImplementedError, RuntimeError):  # pragma: no cover
+                    pass
+    finally:
+        link.close()
+    summary = core.summary()
+    summary.update({
+        "setpoints_transmitted": stats.setpoints_transmitted,
+        "setpoints_refused": stats.setpoints_refused,
+        "frames_received": stats.frames_received,
+        "warnings": stats.warnings[-10:],
+        "tlog": str(recorder.tlog_path) if recorder.tlog_path else None,
+        "sidecar": str(recorder.sidecar_path) if recorder.sidecar_path else None,
+    })
+    ok = core.finished is not None and core.finished.ok and core.excitations_done
+    return summary, ok

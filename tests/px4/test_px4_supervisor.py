@@ -1,0 +1,90 @@
+"""The safety supervisor against a real PX4 SITL (SIH): an over-aggressive config ends in HOLD.
+
+Real processes over real UDP in a private network namespace (tests/px4/sitl.py): PX4, the
+companion (`companion run`) and a passive observer on PX4's GCS link (tests/px4/observer.py) that
+records PX4's mode (CURRENT_MODE) and SIH's ground truth (HIL_STATE_QUATERNION).  Two variants of
+configs/aggressive_px4.toml (K_1 x 4, K_eta x 5, k_r / 6):
+
+* ``defaults``: no rate limit of ours; the supervisor's defaults;
+* ``tilt_only``: a 3.5 rad/s rate limit, and only the tilt checks (saturation, tracking error,
+  divergence off): the tilt prediction alone must stop it.
+
+Each must exit 1 with a one-line "safety: ..." reason, leave PX4 in AUTO.LOITER (PX4's own
+word), and SIH's true tilt must stay below 45 deg while PX4 was in OFFBOARD.  Without the
+supervisor the same config tilted to 113 deg (measured once: every limit set huge, PX4 at
+speed 2; see the report of issue 12 item 4), not repeated here to keep CI short.
+Skipped with one line when PX4 SITL cannot run here.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+
+import pytest
+
+from tests.px4.sitl import ROOT, px4_sitl, unavailable_reason
+
+REASON = unavailable_reason()
+pytestmark = [pytest.mark.slow, pytest.mark.skipif(REASON is not None, reason=REASON or "")]
+AGGRESSIVE = ROOT / "configs" / "aggressive_px4.toml"
+VARIANTS = {
+    "defaults": "",
+    "tilt_only": ("[limits]\nrate_max_rad_s = 3.5\n[safety]\nsaturation_fraction = 2.0\n"
+                  "max_error_m = 1.0e9\ndivergence_ratio = 1.0e9\n"),
+}
+
+
+def tilt_deg(q_wxyz: list[float]) -> float:
+    w, x, y, z = q_wxyz
+    n = w * w + x * x + y * y + z * z
+    return math.degrees(math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (x * x + y * y) / n))))
+
+
+@pytest.fixture(scope="module", params=list(VARIANTS))
+def flight(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> dict:
+    out = tmp_path_factory.mktemp(f"px4_supervisor_{request.param}")
+    cfg = out / "flight.toml"
+    cfg.write_text(f'extends = "{AGGRESSIVE}"\n{VARIANTS[request.param]}')
+    obs_path = out / "observer.jsonl"
+    with px4_sitl(speed=2.0, log_dir=out) as px4:
+        obs = px4.observer(obs_path, "--truth-hz", "100")
+        time.sleep(1.0)  # the observer's stream requests go out with PX4's next heartbeats
+        proc = px4.ns.run([sys.executable, "-m", "companion", "run", "--target", px4.onboard_url,
+                           "--config", str(cfg), "--reference", "builtin", "--duration", "10",
+                           "--log", str(out), "--json"], timeout_s=400)
+        time.sleep(1.0)  # PX4 flies on in AUTO.LOITER: the observer sees it
+        obs.terminate()
+        obs.wait(10)
+    records = [json.loads(line) for line in obs_path.read_text().splitlines() if line.strip()]
+    mode, modes, in_offboard = None, [], []
+    for r in records:
+        if r["k"] in ("hb", "mode"):
+            mode = r["mode"]
+            if not modes or modes[-1] != mode:
+                modes.append(mode)
+        elif r["k"] == "truth" and mode == "OFFBOARD":
+            in_offboard.append(tilt_deg(r["q"]))
+    return {"proc": proc, "summary": json.loads(proc.stdout.strip().splitlines()[-1]),
+            "modes": modes, "tilt_offboard_deg": in_offboard}
+
+
+def test_ends_in_auto_loiter_with_a_one_line_reason_and_rc_1(flight: dict) -> None:
+    proc, s = flight["proc"], flight["summary"]
+    assert proc.returncode == 1, proc.stderr[-2000:]
+    assert s["safety_trip"] is not None and s["reason"].startswith("safety: ")
+    assert s["reason"].endswith("the autopilot holds (AUTO.LOITER)")
+    ended = [line for line in proc.stderr.splitlines() if line.startswith("companion: ended:")]
+    assert ended == [f"companion: ended: {s['reason']}"]
+    assert flight["modes"][-1] == "AUTO.LOITER" and "OFFBOARD" in flight["modes"]
+    assert s["offboard_failsafes"] == 0
+
+
+def test_true_tilt_stays_below_45_deg_while_the_companion_flies(flight: dict) -> None:
+    tilts = flight["tilt_offboard_deg"]
+    assert tilts, "no ground truth seen while PX4 was in OFFBOARD"
+    assert max(tilts) <= 45.0
+    # the companion's own figure covers the hand-over too (2 x the look-ahead after it)
+    assert flight["summary"]["max_tilt_deg"] <= 45.0

@@ -1,0 +1,31 @@
+"""The state predictor in the closed loop: a 50 ms loop delay, in process (issue 12 item 3)."""
+
+from __future__ import annotations
+
+import pytest
+
+from companion.config import load_config, replace_section
+from companion.sim.metrics import summarize
+from companion.sim.reference import ReportSettings
+from companion.sim.runner import run
+
+DELAY_S = 0.05
+
+
+def _flight(kind: str) -> dict:
+    cfg = load_config("configs/mock_case2.toml")
+    cfg = replace_section(cfg, "simulation", dt_s=0.01)  # companion run's 100 Hz state
+    cfg = replace_section(cfg, "vehicle", rate_delay_s=DELAY_S)
+    cfg = replace_section(cfg, "predictor", kind=kind)
+    res = run(cfg, ReportSettings(20.0, 0.005), seed=0, uplink_delay_s=DELAY_S, duration_s=15.0)
+    return summarize(res, 5.0)
+
+
+@pytest.mark.slow
+def test_predictor_keeps_tracking_across_a_50_ms_delay() -> None:
+    without = _flight("none")
+    with_pred = _flight("smith")
+    # measured: 1.5 m without, 0.04 m with (20 s, seed 0)
+    assert without["rmse_ep_m"] is None or without["rmse_ep_m"] > 0.3
+    assert with_pred["rmse_ep_m"] is not None and with_pred["rmse_ep_m"] < 0.06
+    assert with_pred["setpoints_per_s"] < 15.0
