@@ -16,7 +16,9 @@ Layout (imports point downwards only)::
     params.py     the PX4 parameters the mock implements (bytewise INT32 encoding)
     target.py     the moving target (reference (40)), sans-I/O
     truth.py      ground-truth JSON Lines writer
-    vehicle.py    thrust scale, rate-loop lag, limits, ground contact around dynamics.step
+    estimate.py   what the telemetry reports: an EKF2-like estimate (delay, noise, drift)
+    vehicle.py    thrust scale and lag, rate-loop delay and lag, motor limits, ground contact
+    rateloop.py   PX4's rate PID, allocation and motor lag on SIH's inertia (rate_loop = "px4")
     dynamics.py   model (1)-(2) with the true mass and disturbance (41)
     geo.py        PX4's local-tangent-plane <-> lat/lon projection
     codec.py      MAVLink 2 framing, seq ownership, bad-frame counters

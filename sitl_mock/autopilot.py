@@ -22,12 +22,14 @@ from sitl_mock import cascade, commands, modes, params, telemetry
 from sitl_mock.codec import Counters, Decoder, Encoder
 from sitl_mock.config import MockConfig, rates_hz
 from sitl_mock.dynamics import PlantParams, Vec3, acceleration
+from sitl_mock.estimate import Estimate, EstimateModel
 from sitl_mock.modes import FAILSAFE_MODE, AutoTask, Mode, start_task
 from sitl_mock.offboard import OffboardInput
 from sitl_mock.vehicle import VehicleState, initial_vehicle_state
 from sitl_mock.vehicle import step as vehicle_step
 
 ONBOARD, GCS = 0, 1
+ESTIMATE_STREAMS = ("attitude", "attitude_quaternion", "local_position_ned", "global_position_int")
 LANDED_ON_GROUND = mavlink.MAV_LANDED_STATE_ON_GROUND
 LANDED_IN_AIR = mavlink.MAV_LANDED_STATE_IN_AIR
 LANDED_TAKEOFF = mavlink.MAV_LANDED_STATE_TAKEOFF
@@ -55,8 +57,10 @@ class Autopilot:
         self.plant_params = PlantParams(
             mass_kg=cfg.plant.mass_kg, gravity_m_s2=cfg.plant.gravity_m_s2,
             disturbance=cfg.plant.disturbance, noise_sample_s=cfg.plant.noise_sample_s,
+            drag_n_per_m_s=cfg.vehicle.drag_n_per_m_s,
         )
         self.rng = np.random.default_rng(cfg.plant.seed)
+        self.estimator = EstimateModel(cfg.estimate, np.random.default_rng(cfg.estimate.seed))
         self.t_s = t0_s
         self.vehicle: VehicleState = initial_vehicle_state(t0_s)
         self.armed = False
@@ -188,6 +192,9 @@ class Autopilot:
         self.vehicle = vehicle_step(self.cfg.vehicle, self.plant_params, self.vehicle,
                                     self.thrust_norm_cmd, self.omega_cmd, dt, self.rng)
         self.t_s = self.vehicle.plant.t_s
+        pl = self.vehicle.plant
+        self.estimator.record(self.t_s, pl.p_ned_m, pl.v_ned_m_s, pl.r_body_to_ned,
+                              self.vehicle.omega_frd_rad_s)
         for k, link in enumerate(self.links):
             for name in link.scheduler.due(self.t_s):
                 self.send(k, self.stream_msg(name))
@@ -251,6 +258,13 @@ class Autopilot:
                 self.set_armed(False, "no takeoff (COM_DISARM_PRFLT)")
 
     # ---------------------------------------------------------------- messages
+    def estimate(self) -> Estimate:
+        """The state as the telemetry reports it now (``sitl_mock.estimate``; exact by default)."""
+        v = self.vehicle
+        pl = v.plant
+        return self.estimator.estimate(self.t_s, pl.p_ned_m, pl.v_ned_m_s, pl.r_body_to_ned,
+                                       v.omega_frd_rad_s, v.on_ground)
+
     def stream_msg(self, name: str) -> Any:
         v = self.vehicle
         pl = v.plant
@@ -262,15 +276,17 @@ class Autopilot:
             return telemetry.sys_status()
         if name == "extended_sys_state":
             return telemetry.extended_sys_state(self.landed_state)
-        if name == "attitude":
-            return telemetry.attitude(t_ms, pl.r_body_to_ned, v.omega_frd_rad_s)
-        if name == "attitude_quaternion":
-            return telemetry.attitude_quaternion(t_ms, pl.r_body_to_ned, v.omega_frd_rad_s)
-        if name == "local_position_ned":
-            return telemetry.local_position_ned(t_ms, pl.p_ned_m, pl.v_ned_m_s)
-        if name == "global_position_int":
-            return telemetry.global_position_int(t_ms, home, pl.p_ned_m, pl.v_ned_m_s,
-                                                 pl.r_body_to_ned)
+        if name in ESTIMATE_STREAMS:
+            est = self.estimate()
+            e_ms = t_ms if est.t_s == self.t_s else round(est.t_s * 1000.0) & 0xFFFFFFFF
+            if name == "attitude":
+                return telemetry.attitude(e_ms, est.r_body_to_ned, est.omega_frd_rad_s)
+            if name == "attitude_quaternion":
+                return telemetry.attitude_quaternion(e_ms, est.r_body_to_ned, est.omega_frd_rad_s)
+            if name == "local_position_ned":
+                return telemetry.local_position_ned(e_ms, est.p_ned_m, est.v_ned_m_s)
+            return telemetry.global_position_int(e_ms, home, est.p_ned_m, est.v_ned_m_s,
+                                                 est.r_body_to_ned)
         if name == "highres_imu":
             acc = (0.0, 0.0, 0.0) if v.on_ground else acceleration(self.plant_params, pl,
                                                                     v.thrust_n)
@@ -292,7 +308,8 @@ class Autopilot:
             "q_wxyz": list(telemetry.quaternion_wxyz(pl.r_body_to_ned)),
             "omega_frd_rad_s": list(v.omega_frd_rad_s), "d_ned_m_s2": list(pl.d_ned_m_s2),
             "thrust_n": v.thrust_n, "thrust_norm_cmd": self.thrust_norm_cmd,
-            "omega_cmd_frd_rad_s": list(self.omega_cmd), "mass_kg": self.plant_params.mass_kg,
+            "omega_cmd_frd_rad_s": list(self.omega_cmd),
+            "rate_cmd_frd_rad_s": list(v.rate_cmd_frd_rad_s), "mass_kg": self.plant_params.mass_kg,
             "mode": self.mode.name, "armed": self.armed, "on_ground": v.on_ground,
         }
 

@@ -1,10 +1,12 @@
 """Configuration of the mock autopilot: frozen dataclasses built from TOML and validated on load.
 
 Every table of ``configs/mock.toml`` maps to one dataclass below; a file must give every key of
-every table (so a reader of the file sees the whole vehicle), an unknown key, a missing key, a wrong
-type or a negative value where a quantity cannot be negative is a :class:`ConfigError` naming the
-key and the file.  ``default_config()`` gives the same values as the shipped ``configs/mock.toml``
-(a test keeps the two in step) for runs without ``--config``.
+every table (so a reader of the file sees the whole vehicle), or start with
+``extends = "other.toml"`` (relative to the file) and give only what differs, key by key; an
+unknown key, a missing key, a wrong type or a negative value where a quantity cannot be negative
+is a :class:`ConfigError` naming the key and the file.  ``default_config()`` gives the same
+values as the shipped ``configs/mock.toml`` (a test keeps the two in step) for runs without
+``--config``.
 """
 
 from __future__ import annotations
@@ -72,10 +74,70 @@ class VehicleConfig:
     """What a real vehicle adds to the rigid body: actuator scale, rate loop, limits, ground."""
 
     thrust_max_n: float = 10.4  # T_max: thrust at normalized thrust 1.0, N
+    rate_delay_s: float = 0.0  # pure delay of the commanded body rates before the rate loop, s
     rate_tau_s: float = 0.02  # first-order time constant of the rate loop, s (0 = ideal)
+    thrust_tau_s: float = 0.0  # first-order time constant of the thrust (motors), s (0 = ideal)
+    drag_n_per_m_s: float = 0.0  # linear drag: force -k v on the body, N per m/s (SIH_KDV)
+    # angular acceleration per unit differential motor command a (motors at thrust +- a, each
+    # within [0, 1]): 4 L T_rotor_max / I for roll/pitch, 4 Q_max / I_zz for yaw, rad/s^2
+    # (0: no limit); with it the motors' range bounds the rate loop (vehicle.py)
+    roll_pitch_accel_rad_s2: float = 0.0
+    yaw_accel_rad_s2: float = 0.0
+    # "first_order": rate_delay_s + rate_tau_s; "px4": rate_delay_s, then PX4's rate PID (below),
+    # allocation, motor lag thrust_tau_s and the *_accel_rad_s2 inertia (sitl_mock.rateloop)
+    rate_loop: str = "first_order"
+    rate_p_roll_pitch: float = 0.15  # MC_ROLLRATE_P, MC_PITCHRATE_P: normalized torque per rad/s
+    rate_i_roll_pitch: float = 0.2  # MC_ROLLRATE_I, MC_PITCHRATE_I: per rad
+    rate_d_roll_pitch: float = 0.003  # MC_ROLLRATE_D, MC_PITCHRATE_D: per rad/s^2
+    rate_p_yaw: float = 0.2  # MC_YAWRATE_P, per rad/s
+    rate_i_yaw: float = 0.1  # MC_YAWRATE_I, per rad
+    rate_i_limit: float = 0.3  # MC_RR_INT_LIM: integrator limit, normalized torque
+    # differential motor command per unit normalized torque: PX4 normalizes a quad X's roll and
+    # pitch columns to 1/sqrt(2) per motor, yaw to 1
+    torque_to_motor_roll_pitch: float = 0.7071
+    torque_to_motor_yaw: float = 1.0
+    angular_damping_1_s: float = 0.0  # SIH_KDW / I: aerodynamic damping of the rates, 1/s
     rate_max_roll_pitch_rad_s: float = 3.8  # |p|, |q| limit, rad/s (PX4 MC_*RATE_MAX 220 deg/s)
     rate_max_yaw_rad_s: float = 3.5  # |r| limit, rad/s (MC_YAWRATE_MAX 200 deg/s)
     ground_contact: bool = True  # no sinking below z = 0 (ground at home altitude)
+
+
+@dataclass(frozen=True, slots=True)
+class EstimateConfig:
+    """What the telemetry reports instead of the truth: an estimator's error model.
+
+    Applied to LOCAL_POSITION_NED, GLOBAL_POSITION_INT, ATTITUDE and ATTITUDE_QUATERNION (the
+    ground-truth file stays exact).  Per axis: the truth of ``*_delay_s`` ago, plus a slowly
+    varying error (std ``*_drift_*``, a Gauss-Markov process of time constant ``*_drift_tau_s``
+    low-passed with the same: autocorrelation 1/e after 2.15 ``*_drift_tau_s``), plus white
+    noise (std ``*_noise_*``, drawn per reported sample); the estimator's period
+    ``sample_period_s``; in flight, fast rate errors ``flight_rate_noise_*`` (sitl_mock.estimate).
+    """
+
+    seed: int = 3  # seed of the estimate's noise generator
+    position_noise_m: float = 0.0  # white noise std per axis, m
+    velocity_noise_m_s: float = 0.0  # white noise std per axis, m/s
+    attitude_noise_rad: float = 0.0  # white noise std per body axis (small rotation), rad
+    rate_noise_rad_s: float = 0.0  # white noise std of the reported body rates, rad/s
+    # in flight only: a fast Gauss-Markov error on the reported rates (PX4 + SIH's flying gyro
+    # path carries it, roll twice pitch), std per axis, rad/s, and its correlation time, s
+    flight_rate_noise_roll_rad_s: float = 0.0
+    flight_rate_noise_pitch_rad_s: float = 0.0
+    flight_rate_noise_yaw_rad_s: float = 0.0
+    flight_rate_noise_tau_s: float = 0.03
+    position_drift_xy_m: float = 0.0  # std of the slow error, north and east, m
+    position_drift_z_m: float = 0.0  # std of the slow error, down, m
+    velocity_drift_xy_m_s: float = 0.0  # std of the slow error, north and east, m/s
+    velocity_drift_z_m_s: float = 0.0  # std of the slow error, down, m/s
+    attitude_drift_rad: float = 0.0  # std of the slow error per body axis, rad
+    position_drift_tau_s: float = 2.5  # time constant of both stages of the slow errors, s
+    velocity_drift_tau_s: float = 2.5  # s
+    attitude_drift_tau_s: float = 2.5  # s
+    ground_drift_scale: float = 1.0  # slow errors' std on the ground / in flight
+    position_delay_s: float = 0.0  # position reported this late, s
+    velocity_delay_s: float = 0.0  # velocity reported this late, s
+    attitude_delay_s: float = 0.0  # attitude and body rates reported this late, s
+    sample_period_s: float = 0.0  # the estimator's period: messages carry its last sample, s
 
 
 @dataclass(frozen=True, slots=True)
@@ -168,6 +230,7 @@ class MockConfig:
     home: HomeConfig = HomeConfig(47.397742, 8.545594, 488.0)
     plant: PlantConfig = PlantConfig()
     vehicle: VehicleConfig = VehicleConfig()
+    estimate: EstimateConfig = EstimateConfig()
     autopilot: AutopilotConfig = AutopilotConfig()
     cascade: CascadeConfig = CascadeConfig()
     telemetry: TelemetryConfig = TelemetryConfig()
@@ -183,6 +246,7 @@ def default_config() -> MockConfig:
     return MockConfig()
 
 
+MAX_VEHICLE_TIME_S = 1.0  # longest delay or time constant a vehicle/estimate key may take, s
 _PORT_KEYS = ("onboard_local_port", "onboard_remote_port", "gcs_local_port", "gcs_remote_port")
 
 
@@ -202,6 +266,22 @@ def validate(cfg: MockConfig, source: str) -> None:
         raise ConfigError(f"{source}: plant.noise_sample_s must be > 0")
     if not cfg.vehicle.thrust_max_n > 0.0:
         raise ConfigError(f"{source}: vehicle.thrust_max_n must be > 0")
+    if cfg.vehicle.rate_loop not in ("first_order", "px4"):
+        raise ConfigError(f"{source}: vehicle.rate_loop must be 'first_order' or 'px4'")
+    if cfg.vehicle.rate_loop == "px4" and not (
+            cfg.vehicle.roll_pitch_accel_rad_s2 > 0.0 and cfg.vehicle.yaw_accel_rad_s2 > 0.0):
+        raise ConfigError(f"{source}: vehicle.rate_loop = 'px4' needs "
+                          "vehicle.roll_pitch_accel_rad_s2 and yaw_accel_rad_s2 > 0")
+    for key in ("rate_delay_s", "rate_tau_s", "thrust_tau_s"):
+        if getattr(cfg.vehicle, key) > MAX_VEHICLE_TIME_S:
+            raise ConfigError(f"{source}: vehicle.{key} must be at most {MAX_VEHICLE_TIME_S} s")
+    for key in ("position_delay_s", "velocity_delay_s", "attitude_delay_s", "sample_period_s"):
+        if getattr(cfg.estimate, key) > MAX_VEHICLE_TIME_S:
+            raise ConfigError(f"{source}: estimate.{key} must be at most {MAX_VEHICLE_TIME_S} s")
+    for key in ("position_drift_tau_s", "velocity_drift_tau_s", "attitude_drift_tau_s",
+                "flight_rate_noise_tau_s"):
+        if not getattr(cfg.estimate, key) > 0.0:
+            raise ConfigError(f"{source}: estimate.{key} must be > 0")
     if cfg.autopilot.com_obl_rc_act not in (0, 3, 4, 5):
         raise ConfigError(f"{source}: autopilot.com_obl_rc_act must be 0, 3, 4 or 5")
     if not 0.0 < cfg.cascade.mpc_thr_hover < 1.0:
@@ -276,8 +356,19 @@ def _build_root(table: dict[str, Any], source: str) -> MockConfig:
         raise ConfigError(str(exc).replace("<config>", source)) from None
 
 
-def load_config(path: str | Path) -> MockConfig:
-    """Read and validate a mock configuration file (TOML)."""
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """``base`` with the keys of ``over`` replacing its own, tables merged key by key."""
+    out = dict(base)
+    for key, value in over.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def _read_table(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """The TOML table of ``path`` with ``extends`` resolved (bases may extend further bases)."""
     source = str(path)
     try:
         with open(path, "rb") as fh:
@@ -286,7 +377,20 @@ def load_config(path: str | Path) -> MockConfig:
         raise ConfigError(f"{source}: no such file") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{source}: not valid TOML: {exc}") from None
-    return _build_root(table, source)
+    base_name = table.pop("extends", None)
+    if base_name is None:
+        return table
+    if not isinstance(base_name, str):
+        raise ConfigError(f"{source}: 'extends' must be a file name (a string)")
+    base_path = (path.parent / base_name).resolve()
+    if base_path in chain or base_path == path.resolve():
+        raise ConfigError(f"{source}: 'extends' makes a cycle through {base_path}")
+    return _merge(_read_table(base_path, chain + (path.resolve(),)), table)
+
+
+def load_config(path: str | Path) -> MockConfig:
+    """Read and validate a mock configuration file (TOML), ``extends`` resolved."""
+    return _build_root(_read_table(Path(path)), str(path))
 
 
 def with_instance(cfg: MockConfig, instance: int) -> MockConfig:

@@ -10,6 +10,9 @@ row-major as a 9-tuple.  Model:
     v_dot = f / m + g e3 + d,   f = -T R e3     (1b), (2)
     R_dot = R S(Omega)                          (1c)
 
+optionally with linear drag ``- (k_v / m) v`` added to (1b) (PX4 SIH's first-order drag
+``-SIH_KDV v``, still air; ``drag_n_per_m_s = k_v``, 0 in the paper's model).
+
 (1c) is integrated with the exponential map (Rodrigues) and re-orthonormalized every step, so
 ``R`` stays on SO(3) over arbitrarily long runs.
 
@@ -48,10 +51,13 @@ class PlantParams:
     disturbance_tau_s: Vec3 = (1.35, 1.5, 1.4)  # 10^-1 diag(13.5, 15, 14), s
     disturbance_gain_m_s2: Vec3 = (8.0, 7.5, 11.0)  # diag(8, 7.5, 11) in (41), m/s^2 per unit w
     noise_sample_s: float = 0.001  # hold interval of the white noise w in (41), s
+    drag_n_per_m_s: float = 0.0  # k_v: linear drag force -k_v v, N per m/s (0: none, as (1b))
 
     def __post_init__(self) -> None:
         if not self.mass_kg > 0.0:
             raise ValueError(f"mass_kg must be > 0, got {self.mass_kg}")
+        if not self.drag_n_per_m_s >= 0.0:
+            raise ValueError(f"drag_n_per_m_s must be >= 0, got {self.drag_n_per_m_s}")
         if not self.noise_sample_s > 0.0:
             raise ValueError(f"noise_sample_s must be > 0, got {self.noise_sample_s}")
         if any(not tau > 0.0 for tau in self.disturbance_tau_s):
@@ -84,10 +90,15 @@ def initial_state(
 
 
 def acceleration(params: PlantParams, state: PlantState, thrust_n: float) -> Vec3:
-    """v_dot of (1b) with (2): ``-T/m R e3 + g e3 + d`` in NED, m/s^2."""
+    """v_dot of (1b) with (2): ``-T/m R e3 + g e3 + d (- k_v/m v)`` in NED, m/s^2."""
     r = state.r_body_to_ned
     d = state.d_ned_m_s2
     k = -thrust_n / params.mass_kg
+    if params.drag_n_per_m_s > 0.0:
+        c = params.drag_n_per_m_s / params.mass_kg
+        v = state.v_ned_m_s
+        return (k * r[2] + d[0] - c * v[0], k * r[5] + d[1] - c * v[1],
+                k * r[8] + params.gravity_m_s2 + d[2] - c * v[2])
     return (k * r[2] + d[0], k * r[5] + d[1], k * r[8] + params.gravity_m_s2 + d[2])
 
 

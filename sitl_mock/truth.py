@@ -9,8 +9,9 @@ Format: JSON Lines (UTF-8, one JSON object per line), schema ``sitl_mock.truth/1
 * Then ``{"kind": "state", ...}`` at ``truth.rate_hz`` of simulated time: ``t_s`` (simulated
   seconds since boot), ``time_boot_ms`` (the same clock the telemetry carries), ``p_ned_m``,
   ``v_ned_m_s``, ``q_wxyz`` (body FRD -> NED), ``omega_frd_rad_s`` (rates reached),
-  ``d_ned_m_s2`` (true disturbance (41), an acceleration), ``thrust_n`` (applied),
-  ``thrust_norm_cmd``, ``omega_cmd_frd_rad_s`` (what the autopilot commanded), ``mass_kg``,
+  ``d_ned_m_s2`` (true disturbance (41), an acceleration), ``thrust_n`` (applied, after the
+  motors' lag), ``thrust_norm_cmd``, ``omega_cmd_frd_rad_s`` (what the autopilot commanded),
+  ``rate_cmd_frd_rad_s`` (the command in effect after ``vehicle.rate_delay_s``), ``mass_kg``,
   ``mode``, ``armed``, ``on_ground`` and, when the target is on, ``target_p_ned_m`` (reference
   (40) without noise).
 * Last, ``{"kind": "end", "t_s": ..., "counters": {...}}`` when the mock stops cleanly.

@@ -1,7 +1,7 @@
 """Process faults with a real PX4 SITL: what PX4 does when the companion dies, and what the
 companion does when PX4 restarts (the PX4 versions of tests/faults/test_companion_process_faults.py).
 
-Each test runs PX4 (``--speed 4``), a passive observer on PX4's GCS link (tests/px4/observer.py:
+Each test runs PX4 (``--speed 1``), a passive observer on PX4's GCS link (tests/px4/observer.py:
 modes and arming as JSON lines, CURRENT_MODE at 50 Hz) and ``companion run`` in one private
 network namespace.
 
@@ -41,7 +41,7 @@ from tests.px4.sitl import Px4Run, kill_group, px4_sitl
 
 pytestmark = [pytest.mark.faults, pytest.mark.integration, pytest.mark.px4]
 
-SPEED = 4.0
+SPEED = 1.0  # real time (see test_px4_flight.py)
 COM_OF_LOSS_T_S = 1.0  # PX4's offboard-loss timeout (its default), s of PX4 time
 LOSS_MARGIN_MS = 300  # PX4 time: its 10 Hz health checks and failsafe reaction after the timeout,
 #                       and the observer's 50 Hz CURRENT_MODE

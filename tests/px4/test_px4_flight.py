@@ -1,6 +1,6 @@
 """``companion run`` flies a real PX4 SITL (SIH) end to end: real processes, real UDP, real PX4.
 
-One flight per module (PX4 at ``--speed 4``, lockstep simulated time), in its own network
+One flight per module (PX4 at ``--speed 1``, lockstep simulated time), in its own network
 namespace: connect, OFFBOARD, arm, take-off, track the builtin reference for 8 s, AUTO.LAND,
 disarm.  Then, from the companion's JSON summary, its tlog (read with pymavlink) and its sidecar:
 it landed without a failsafe, sent only SET_ATTITUDE_TARGET body-rate setpoints (type_mask 128)
@@ -36,7 +36,7 @@ from tests.px4.sitl import px4_sitl
 pytestmark = [pytest.mark.integration, pytest.mark.px4]
 
 DURATION_S = 8.0  # tracking time of the flight, s (autopilot time)
-SPEED = 4.0  # PX4 lockstep speed factor
+SPEED = 1.0  # PX4 lockstep speed factor (real time: at 2-4x the companion's own latency, multiplied by the speed, tripped the supervisor in most flights on this 2-core machine; docs/px4-sitl.md)
 # TODO(issue 12, lead): tighten to the issue's target (rmse_ep_m <= 0.08 m, and max_tilt_deg <=
 # 35) once configs/px4_sitl.toml is the identified PX4 profile.  The committed controller tracks
 # PX4 at 0.9-4.1 m (ten flights of this test's flight, 2026-12-15).
