@@ -39,6 +39,10 @@ BENCHMARKS = [
      ["benchmarks/link_profile.py"], ["--seeds", "3"]),
     ("Event-triggered companion vs periodic and position streaming (issue 8)",
      ["benchmarks/compare.py"], []),
+    ("Event-triggered companion vs periodic and position streaming on PX4 SITL (issue 12)",
+     ["benchmarks/compare.py", "--autopilot", "px4", "--duration", "20", "--speed", "1"], []),
+    ("One flight config on the PX4-like mock and on PX4 SITL (issue 12)",
+     ["benchmarks/mock_vs_px4.py", "--duration", "20", "--speed", "1", "--runs", "2"], []),
     ("200-run sweep: local processes vs Dask LocalCluster with 1 and 2 workers (issue 8)",
      ["benchmarks/bench_sweep.py"], []),
 ]
@@ -69,7 +73,7 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="fewer seeds where a script takes them")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "RESULTS.md")
-    ap.add_argument("--only", help="run only the benchmarks whose script path contains this, and "
+    ap.add_argument("--only", help="run only the benchmarks whose command contains this, and "
                                    "replace their sections of --out in place (others kept)")
     args = ap.parse_args()
     parts = ["# Benchmark results", "",
@@ -79,7 +83,7 @@ def main() -> int:
     failed = 0
     sections: dict[str, list[str]] = {}
     for title, cmd, quick in BENCHMARKS:
-        if args.only and args.only not in cmd[0]:
+        if args.only and args.only not in " ".join(cmd):
             continue
         script = ROOT / cmd[0]
         if not script.exists():

@@ -307,6 +307,26 @@ async def _pump(link: UdpLink, pending: deque[Any]) -> None:
 
 
 # ==================================================================== companion run
+def stop_on_signals(loop: asyncio.AbstractEventLoop) -> asyncio.Event:
+    """An event set by SIGINT / SIGTERM (Ctrl-C lands the vehicle instead of killing the run)."""
+    stop = asyncio.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            loop.add_signal_handler(sig, stop.set)
+        except (NotImplementedError, RuntimeError):  # pragma: no cover - not main thread
+            pass
+    return stop
+
+
+def release_signals(loop: asyncio.AbstractEventLoop) -> None:
+    """Undo :func:`stop_on_signals`."""
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            loop.remove_signal_handler(sig)
+        except (NotImplementedError, RuntimeError):  # pragma: no cover
+            pass
+
+
 class RunError(RuntimeError):
     """A one-line reason the run could not start or failed before take-off."""
 
@@ -370,13 +390,8 @@ async def _run_async(req: RunRequest) -> tuple[dict[str, Any], bool]:
             session.codec.enable_signing(req.signing_key, link_id=req.signing_link_id,
                                          timestamp_10us=clock(),
                                          require_signed=req.require_signed_telemetry)
-        stop = asyncio.Event()
         loop = asyncio.get_running_loop()
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            try:
-                loop.add_signal_handler(sig, stop.set)
-            except (NotImplementedError, RuntimeError):  # pragma: no cover - not main thread
-                pass
+        stop = stop_on_signals(loop)
 
         def say(text: str) -> None:
             if req.verbose:
@@ -392,11 +407,7 @@ async def _run_async(req: RunRequest) -> tuple[dict[str, Any], bool]:
             raise RunError(str(exc) + _signing_hint(session, req)) from None
         finally:
             recorder.close()
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                try:
-                    loop.remove_signal_handler(sig)
-                except (NotImplementedError, RuntimeError):  # pragma: no cover
-                    pass
+            release_signals(loop)
     finally:
         link.close()
         if ref_link is not None:

@@ -8,13 +8,19 @@ the flight core is :class:`~companion.identify.mission.IdentifyCore`.  Ctrl-C / 
 from __future__ import annotations
 
 import asyncio
-import signal
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
-from companion.app import NoAutopilotError, RunError, fly, session_config
+from companion.app import (
+    NoAutopilotError,
+    RunError,
+    fly,
+    release_signals,
+    session_config,
+    stop_on_signals,
+)
 from companion.config import Config
 from companion.identify.hover import HoverGains
 from companion.identify.mission import (
@@ -55,13 +61,8 @@ async def _fly(url: str, cfg: Config, plan: ExcitationPlan, log_dir: Path, verbo
             raise RunError(f"cannot write the flight log in {log_dir}: {exc}") from None
         core = IdentifyCore(cfg, options, plan, hover)
         session = OffboardSession(session_config(cfg))
-        stop = asyncio.Event()
         loop = asyncio.get_running_loop()
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            try:
-                loop.add_signal_handler(sig, stop.set)
-            except (NotImplementedError, RuntimeError):  # pragma: no cover - not main thread
-                pass
+        stop = stop_on_signals(loop)
 
         def say(text: str) -> None:
             if verbose:
@@ -77,11 +78,7 @@ async def _fly(url: str, cfg: Config, plan: ExcitationPlan, log_dir: Path, verbo
             raise RunError(str(exc)) from None
         finally:
             recorder.close()
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                try:
-                    loop.remove_signal_handler(sig)
-                except (NotImplementedError, RuntimeError):  # pragma: no cover
-                    pass
+            release_signals(loop)
     finally:
         link.close()
     summary = core.summary()
