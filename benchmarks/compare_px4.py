@@ -65,6 +65,7 @@ from compare import (  # noqa: I001 - benchmarks/ on sys.path (compare.py)
     SETPOINT_MSGIDS,
     SETTLE_S,
     Method,
+    _fmt,
     track_window,
     uplink_on_autopilot_clock,
 )
@@ -407,10 +408,6 @@ def run_px4(methods: list[Method], config: Path, duration_s: float, speed: float
             print(f"flying {m.name} against PX4 SITL ...", file=sys.stderr, flush=True)
         results[m.name] = run_px4_method(m, config, duration_s, speed, log_dir)
     return results, headline_px4(results)
-
-
-def _fmt(x: Any, spec: str) -> str:
-    return format(x, spec) if isinstance(x, (int, float)) and not isinstance(x, bool) else "-"
 
 
 def print_table_px4(results: dict[str, dict[str, Any]], head: dict[str, Any], args: Any) -> None:

@@ -143,19 +143,30 @@ def _prune(p: PredictorParams, s: PredictorState) -> PredictorState:
 
 
 def _rotate(r: Mat3, w: Vec3, h: float) -> Mat3:
-    """R exp(S(w) h) by Rodrigues' formula (body-frame rates)."""
+    """R exp(S(w) h) by Rodrigues' formula (body-frame rates), written out: this runs twice per
+    sub-step of every prediction, on the control step's path."""
     wx, wy, wz = w[0] * h, w[1] * h, w[2] * h
-    th = math.sqrt(wx * wx + wy * wy + wz * wz)
-    if th < 1e-12:
+    th2 = wx * wx + wy * wy + wz * wz
+    if th2 < 1e-24:
         return r
+    th = math.sqrt(th2)
     a = math.sin(th) / th
-    b = (1.0 - math.cos(th)) / (th * th)
-    # E = I + a K + b K^2 with K = S(w h)
-    k = (0.0, -wz, wy, wz, 0.0, -wx, -wy, wx, 0.0)
-    k2 = tuple(sum(k[3 * i + m] * k[3 * m + j] for m in range(3)) for i in range(3) for j in range(3))
-    e = tuple((1.0 if i % 4 == 0 else 0.0) + a * k[i] + b * k2[i] for i in range(9))
-    return tuple(sum(r[3 * i + m] * e[3 * m + j] for m in range(3))  # type: ignore[return-value]
-                 for i in range(3) for j in range(3))
+    b = (1.0 - math.cos(th)) / th2
+    # E = I + a K + b K^2, K = S(w h); K^2 = w w^T - th^2 I
+    e00 = 1.0 + b * (wx * wx - th2)
+    e11 = 1.0 + b * (wy * wy - th2)
+    e22 = 1.0 + b * (wz * wz - th2)
+    bxy, bxz, byz = b * wx * wy, b * wx * wz, b * wy * wz
+    e01, e10 = bxy - a * wz, bxy + a * wz
+    e02, e20 = bxz + a * wy, bxz - a * wy
+    e12, e21 = byz - a * wx, byz + a * wx
+    r0, r1, r2, r3, r4, r5, r6, r7, r8 = r
+    return (r0 * e00 + r1 * e10 + r2 * e20, r0 * e01 + r1 * e11 + r2 * e21,
+            r0 * e02 + r1 * e12 + r2 * e22,
+            r3 * e00 + r4 * e10 + r5 * e20, r3 * e01 + r4 * e11 + r5 * e21,
+            r3 * e02 + r4 * e12 + r5 * e22,
+            r6 * e00 + r7 * e10 + r8 * e20, r6 * e01 + r7 * e11 + r8 * e21,
+            r6 * e02 + r7 * e12 + r8 * e22)
 
 
 def predict(p: PredictorParams, s: PredictorState, p_ned_m: Vec3, v_ned_m_s: Vec3,
