@@ -292,13 +292,18 @@ class RelayThread:
         self.call(self.relay.blackout, after_s, duration_s)
 
     def pending(self) -> int:
+        return self.snapshot()[1]
+
+    def snapshot(self) -> tuple[dict[str, dict[str, int]], int]:
+        """The counts and the number of datagrams still held, read together in the relay's thread
+        (read one after the other, a datagram can be delivered in between)."""
         assert self.relay is not None
-        models = self.relay.models
+        relay = self.relay
 
-        def _pending() -> int:
-            return sum(m.pending() for m in models)
+        def _snapshot() -> tuple[dict[str, dict[str, int]], int]:
+            return relay.stats(), sum(m.pending() for m in relay.models)
 
-        return int(self.call(_pending))
+        return self.call(_snapshot)  # type: ignore[no-any-return]
 
     def stop(self) -> None:
         if self.relay is not None:

@@ -132,13 +132,12 @@ def test_pymavlink_heartbeat_stream_through_the_relay_both_ways() -> None:
                     if sock is b:  # B echoes each heartbeat back towards A
                         reply = mavlink.MAVLink_heartbeat_message(2, 12, 0, msg.custom_mode, 4, 3)
                         b.sendto(bytes(reply.pack(mav_b)), ("127.0.0.1", relay.b_port))
-                st = relay.stats()
+                st, held = relay.snapshot()  # one consistent reading of the relay's counts
                 if sent == 200 and len(got_b) == st["a_to_b"]["delivered"] and \
-                        st["a_to_b"]["received"] == 200 and relay.pending() == 0 and \
+                        st["a_to_b"]["received"] == 200 and held == 0 and \
                         len(got_a) == st["b_to_a"]["delivered"] and \
                         st["b_to_a"]["received"] == len(got_b):
                     break
-            st = relay.stats()
     finally:
         a.close()
         b.close()
