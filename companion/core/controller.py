@@ -107,6 +107,11 @@ class Measurement(NamedTuple):
     force_do_n: Vec3 | None = None
     # p_d_ddot (the conditioner's), for alpha_dot from the measured velocity
     a_ref_ned_m_s2: Vec3 = (0.0, 0.0, 0.0)
+    # The time v_do was measured, when state samples are slower than the control steps (the
+    # predictor bridges between them): (27) then steps once per new sample, over the time since
+    # the previous one, with force_do_n the thrust force averaged over that interval (a DO
+    # faster than the samples would otherwise chase the model's own bridge). None: every step.
+    t_do_s: float | None = None
 
 
 class ControllerState(NamedTuple):
@@ -129,6 +134,7 @@ class ControllerState(NamedTuple):
     # with Measurement.v_do_ned_m_s (a predictor in front): the previous measured velocity; then
     # eta_hat holds D_hat itself and eta_goal the previous -(f + m_o g e3 + Theta^T varpi)
     v_do_prev_m_s: Vec3 | None = None
+    t_do_prev_s: float | None = None  # Measurement.t_do_s of the sample behind v_do_prev_m_s
 
 
 class StepOutput(NamedTuple):
@@ -265,7 +271,23 @@ def step(
         # held over a step as long as 1 / (K_eta / m_o) weighs the velocity increment up to 1.7x
         # (10 ms steps, Table II) and leaves part of K_eta alpha in D_hat (docs/px4-sitl.md).
         vp = s.v_do_prev_m_s
-        if vp is not None and dt_s > 0.0:
+        t_do = m.t_do_s
+        do_goal: Vec3 | None = None
+        if t_do is not None and vp is not None and s.t_do_prev_s is not None:
+            do_goal = s.eta_goal
+            h_do = t_do - s.t_do_prev_s
+            if h_do > 0.0:  # a new sample: the residual's mean over the interval it closes
+                fx, fy, fz = m.force_do_n if m.force_do_n is not None else (0.0, 0.0, 0.0)
+                do_goal = tuple(  # type: ignore[assignment]
+                    m_o * (v_do[i] - vp[i]) / h_do - (fx, fy, fz)[i] - (tvx, tvy, tvz)[i]
+                    - (m_o * g if i == 2 else 0.0) for i in range(3))
+            else:  # the same sample: the goal holds
+                v_do = vp
+                t_do = s.t_do_prev_s
+            if dt_s > 0.0:  # D_hat relaxes towards it step by step (no jump per sample)
+                eta = tuple(do_goal[i] + (eta[i] - do_goal[i]) * math.exp(-ke[i] / m_o * dt_s)  # type: ignore[assignment]
+                            for i in range(3))
+        elif vp is not None and dt_s > 0.0:
             g_prev = s.eta_goal
             eta = tuple(  # type: ignore[assignment]
                 g_prev[i] + m_o * (v_do[i] - vp[i]) / dt_s
@@ -394,10 +416,13 @@ def step(
         fax, fay, faz = m.force_do_n if m.force_do_n is not None else (
             -thrust_applied * r3x, -thrust_applied * r3y, -thrust_applied * r3z)
         eta_goal = (-(fax + tvx), -(fay + tvy), -(faz + m_o * g + tvz))
+        if do_goal is not None:  # once per sample (Measurement.t_do_s): keep the interval's
+            eta_goal = do_goal
     e_v = (evx, evy, evz)
     new_state = ControllerState(
         t_s, ObserverState(p1, p2), al, fd, eta, theta, varpi, e_v, eta_goal,
         omega_held, thrust_held, t_last, (omx, omy, omz), om_rate, v_do,
+        t_do if v_do is not None else None,
     )
     out = StepOutput(
         bool(cause), cause, thrust_applied, omega_held, thrust, (omx, omy, omz), value,

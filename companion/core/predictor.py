@@ -169,24 +169,16 @@ def _rotate(r: Mat3, w: Vec3, h: float) -> Mat3:
             r6 * e02 + r7 * e12 + r8 * e22)
 
 
-def predict(p: PredictorParams, s: PredictorState, p_ned_m: Vec3, v_ned_m_s: Vec3,
-            r_body_to_ned: Mat3, force_hat_n: Vec3) -> tuple[Vec3, Vec3, Mat3]:
-    """The state at ``s.t_s + horizon_s`` from the one measured at ``s.t_s``.
-
-    ``s`` must have been advanced to the measurement time; ``force_hat_n`` is the modelled
-    force the nominal model lacks (D_hat + Theta_hat^T varpi, N), held.  Returns
-    (p_ned_m, v_ned_m_s, R body->NED, row-major).
-    """
-    if s.t_s is None or p.horizon_s <= 0.0:
-        return p_ned_m, v_ned_m_s, r_body_to_ned
-    t0 = s.t_s
+def _integrate(p: PredictorParams, s: PredictorState, t0: float, t1: float, pos: Vec3,
+               vel: Vec3, r: Mat3, om: Vec3, thr: float,
+               force_hat_n: Vec3) -> tuple[Vec3, Vec3, Mat3, Vec3, float]:
+    """The nominal model from (pos, vel, r, om, thr) at t0 to t1, driven by the commands in
+    ``s.history`` (delayed by D); returns the same five at t1."""
     inv_m = 1.0 / p.m_o_kg
     g = p.g_m_s2
-    px, py, pz = p_ned_m
-    vx, vy, vz = v_ned_m_s
-    r = r_body_to_ned
-    om, thr = s.omega_act_rad_s, s.thrust_act_n
-    for a, h in _segments(p, s, t0, t0 + p.horizon_s, p.substep_s):
+    px, py, pz = pos
+    vx, vy, vz = vel
+    for a, h in _segments(p, s, t0, t1, p.substep_s):
         u_om, u_t = _command_at(s.history, a + 0.5 * h - p.delay_s)
         om1 = (_lag(om[0], u_om[0], p.rate_tau_s, h), _lag(om[1], u_om[1], p.rate_tau_s, h),
                _lag(om[2], u_om[2], p.rate_tau_s, h))
@@ -203,7 +195,25 @@ def predict(p: PredictorParams, s: PredictorState, p_ned_m: Vec3, v_ned_m_s: Vec
         vx, vy, vz = vx + ax * h, vy + ay * h, vz + az * h
         r = _rotate(r, w_mid, h)
         om, thr = om1, thr1
-    return (px, py, pz), (vx, vy, vz), r
+    return (px, py, pz), (vx, vy, vz), r, om, thr
+
+
+def predict(p: PredictorParams, s: PredictorState, p_ned_m: Vec3, v_ned_m_s: Vec3,
+            r_body_to_ned: Mat3, force_hat_n: Vec3,
+            horizon_s: float | None = None) -> tuple[Vec3, Vec3, Mat3]:
+    """The state at ``s.t_s + horizon_s`` (default ``p.horizon_s``) from the one measured at
+    ``s.t_s``.
+
+    ``s`` must have been advanced to the measurement time; ``force_hat_n`` is the modelled
+    force the nominal model lacks (D_hat + Theta_hat^T varpi, N), held.  Returns
+    (p_ned_m, v_ned_m_s, R body->NED, row-major).
+    """
+    h = p.horizon_s if horizon_s is None else horizon_s
+    if s.t_s is None or h <= 0.0:
+        return p_ned_m, v_ned_m_s, r_body_to_ned
+    pos, vel, r, _, _ = _integrate(p, s, s.t_s, s.t_s + h, p_ned_m, v_ned_m_s, r_body_to_ned,
+                                   s.omega_act_rad_s, s.thrust_act_n, force_hat_n)
+    return pos, vel, r
 
 
 def force_at_vehicle(s: PredictorState, r_body_to_ned: Mat3) -> Vec3:
@@ -226,18 +236,93 @@ def extrapolate_reference(p_ref_ned_m: Vec3, v_ref_ned_m_s: Vec3, a_ref_ned_m_s2
     return p, v  # type: ignore[return-value]
 
 
-def predicted_measurement(p: PredictorParams, s: PredictorState, m: Measurement,
-                          v_ref_ned_m_s: Vec3, a_ref_ned_m_s2: Vec3,
-                          force_hat_n: Vec3) -> Measurement:
-    """The controller's input for a command that acts at ``s.t_s + horizon``.
+def interval_force(p: PredictorParams, s: PredictorState, p_ned_m: Vec3, v_ned_m_s: Vec3,
+                   r_body_to_ned: Mat3, force_hat_n: Vec3, t_new_s: float) -> Vec3:
+    """The thrust force the model says acted on average from the sample at ``s.t_s`` (p, v, R)
+    to the next sample at ``t_new_s``, N: m_o (v_model(t_new) - v) / h - F_hat - m_o g e3.
 
-    ``m`` is the measurement at ``s.t_s`` (``s`` advanced to it); the result carries the
-    predicted p, v, R, the reference extrapolated to the same instant (``v_ref_ned_m_s`` and
-    ``a_ref_ned_m_s2`` are p_d_dot and p_d_ddot at ``s.t_s``), and, for the disturbance observer
-    (27)-(28), the measured velocity and the force the model says acts at ``s.t_s``.
+    For the disturbance observer run once per sample (Measurement.t_do_s): its residual over
+    the interval is then m_o (v_measured(t_new) - v_model(t_new)) / h + D_hat, the model's own
+    error.  Call it before advancing ``s`` to the new sample (it needs the model at ``s.t_s``).
     """
-    pp, vp, rp = predict(p, s, m.p_ned_m, m.v_ned_m_s, m.r_body_to_ned, force_hat_n)
+    assert s.t_s is not None
+    h = t_new_s - s.t_s
+    if h <= 0.0:
+        return force_at_vehicle(s, r_body_to_ned)
+    _, v1, _, _, _ = _integrate(p, s, s.t_s, t_new_s, p_ned_m, v_ned_m_s, r_body_to_ned,
+                                s.omega_act_rad_s, s.thrust_act_n, force_hat_n)
+    m_o = p.m_o_kg
+    return (m_o * (v1[0] - v_ned_m_s[0]) / h - force_hat_n[0],
+            m_o * (v1[1] - v_ned_m_s[1]) / h - force_hat_n[1],
+            m_o * (v1[2] - v_ned_m_s[2]) / h - force_hat_n[2] - m_o * p.g_m_s2)
+
+
+def predicted_measurement(p: PredictorParams, s: PredictorState, m: Measurement,
+                          v_ref_ned_m_s: Vec3, a_ref_ned_m_s2: Vec3, force_hat_n: Vec3,
+                          age_s: float = 0.0,
+                          force_interval_n: Vec3 | None = None) -> Measurement:
+    """The controller's input for a command that acts ``p.horizon_s`` from now.
+
+    ``m`` is the newest state sample, measured at ``s.t_s`` (``s`` advanced to it) and ``age_s``
+    old now (0: it is the current sample; > 0: no newer sample yet, as over a slow or lossy
+    downlink: the model bridges the gap, driven by the commands sent since).  Its reference
+    fields are the reference *now*; ``v_ref_ned_m_s`` and ``a_ref_ned_m_s2`` are p_d_dot and
+    p_d_ddot now.  The result carries the state predicted to now + horizon, the reference
+    extrapolated to the same instant and, for the disturbance observer (27)-(28), the measured
+    velocity with the force acting at the sample; or, given ``force_interval_n`` (see
+    :func:`interval_force`), that force and the sample's time, so (27) steps once per sample.
+    """
+    pp, vp, rp = predict(p, s, m.p_ned_m, m.v_ned_m_s, m.r_body_to_ned, force_hat_n,
+                         max(age_s, 0.0) + p.horizon_s)
     p_ref, v_ref = extrapolate_reference(m.p_ref_ned_m, v_ref_ned_m_s, a_ref_ned_m_s2,
                                          p.horizon_s)
+    if force_interval_n is None:
+        f_do, t_do = force_at_vehicle(s, m.r_body_to_ned), None
+    else:
+        f_do, t_do = force_interval_n, s.t_s
     return Measurement(pp, vp, rp, p_ref, v_ref if m.v_ref_ned_m_s is not None else None,
-                       m.v_ned_m_s, force_at_vehicle(s, m.r_body_to_ned), a_ref_ned_m_s2)
+                       m.v_ned_m_s, f_do, a_ref_ned_m_s2, t_do)
+
+
+class Blend(NamedTuple):
+    """The jump a new state sample made in the predicted position and velocity, phased out.
+
+    Between samples the model bridges from the newest one; when the next arrives, the model's
+    error over the interval (unmodelled disturbance, mass error) shows as a step in the
+    predicted state, and a step in p, v is a spike in the derivatives filters (17) and (31)
+    take, i.e. in Omega_hat, i.e. an event of (36) per sample and then some.  Instead the
+    prediction keeps on from where it was and closes the step exponentially (``tau_s``).
+    """
+
+    t_s: float  # when the step was taken, s
+    dp_m: Vec3  # old prediction - new prediction of p at t_s, m
+    dv_m_s: Vec3  # ... of v, m/s
+
+
+def _fade(b: Blend | None, tau_s: float, t_s: float) -> float:
+    if b is None or tau_s <= 0.0:
+        return 0.0
+    return math.exp(-max(t_s - b.t_s, 0.0) / tau_s)
+
+
+def blend_step(b: Blend | None, tau_s: float, t_s: float, old: Measurement,
+               new: Measurement) -> Blend:
+    """The offset to carry when the prediction from a new sample (``new``) replaces the one
+    from the previous sample (``old``), both for time ``t_s``; what is left of ``b`` carries on."""
+    k = _fade(b, tau_s, t_s)
+    dp0, dv0 = (b.dp_m, b.dv_m_s) if b is not None else (ZERO3, ZERO3)
+    return Blend(t_s,
+                 tuple(old.p_ned_m[i] - new.p_ned_m[i] + k * dp0[i] for i in range(3)),  # type: ignore[arg-type]
+                 tuple(old.v_ned_m_s[i] - new.v_ned_m_s[i] + k * dv0[i] for i in range(3)))  # type: ignore[arg-type]
+
+
+def blended(m: Measurement, b: Blend | None, tau_s: float, t_s: float) -> Measurement:
+    """``m`` with what is left of the offset ``b`` at ``t_s`` added to p and v."""
+    k = _fade(b, tau_s, t_s)
+    if k == 0.0 or b is None:
+        return m
+    return m._replace(
+        p_ned_m=(m.p_ned_m[0] + k * b.dp_m[0], m.p_ned_m[1] + k * b.dp_m[1],
+                 m.p_ned_m[2] + k * b.dp_m[2]),
+        v_ned_m_s=(m.v_ned_m_s[0] + k * b.dv_m_s[0], m.v_ned_m_s[1] + k * b.dv_m_s[1],
+                   m.v_ned_m_s[2] + k * b.dv_m_s[2]))

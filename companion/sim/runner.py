@@ -60,6 +60,7 @@ def run(
     progress: Callable[[float], None] | None = None,
     step_ns: list[int] | None = None,
     uplink_delay_s: float = 0.0,
+    state_rate_hz: float = 0.0,
 ) -> SimResult:
     """Simulate ``cfg`` in lockstep; one ``seed`` gives one run, bit for bit.
 
@@ -69,7 +70,10 @@ def run(
 
     ``step_ns``, when given, receives the duration of every controller step (benchmarks only).
     ``uplink_delay_s`` delays every command on its way to the vehicle (link and autopilot
-    latency), rounded to whole control steps.
+    latency), rounded to whole control steps.  ``state_rate_hz`` > 0 samples the vehicle's state
+    at that rate (as a narrow downlink delivers it) while the controller still runs every step:
+    without a predictor the controller holds the newest sample; with one, the predictor bridges
+    from the newest sample to now (and on over its horizon) with the commands already sent.
     """
     sim = cfg.simulation
     dt = sim.dt_s
@@ -103,6 +107,12 @@ def run(
     if delay_steps < 0:
         raise ValueError(f"uplink delay must be >= 0, got {uplink_delay_s}")
     pending: list[tuple[float, tuple[float, float, float]]] = []
+    state_every = 1 if state_rate_hz <= 0.0 else max(1, int(round(1.0 / (state_rate_hz * dt))))
+    sample = None  # the newest state sample (x, t) the controller has
+    f_interval: tuple[float, float, float] | None = None  # the model's force between samples
+    old_pst = None
+    blend: pr.Blend | None = None
+    blend_tau_s = 1.0 / state_rate_hz if state_rate_hz > 0.0 else 0.0
     om: tuple[float, ...] = (0.0, 0.0, 0.0)
 
     cols = {k: np.full((n, 3), np.nan) for k in (
@@ -127,14 +137,35 @@ def run(
             cond, p_ref, v_cond = reference_at(kp, cond, t)
             if use_kf_velocity:
                 v_ref = v_cond
-        meas = Measurement(x.p_ned_m, x.v_ned_m_s, x.r_body_to_ned, p_ref, v_ref,
+        new_sample = k % state_every == 0
+        old_sample = sample
+        if new_sample:
+            if pp is not None and state_every > 1 and sample is not None and pst.t_s is not None:
+                xp = sample[0]  # (27) once per sample: the model's force over the interval
+                f_interval = pr.interval_force(pp, pst, xp.p_ned_m, xp.v_ned_m_s,
+                                               xp.r_body_to_ned, force_hat, t)
+                old_pst = pst
+            sample = (x, t)
+        xs, t_sample = sample  # type: ignore[misc]
+        meas = Measurement(xs.p_ned_m, xs.v_ned_m_s, xs.r_body_to_ned, p_ref, v_ref,
                            a_ref_ned_m_s2=cond.a_s if kp is not None else (0.0, 0.0, 0.0))
         if pp is not None:
-            pst = pr.advance(pp, pst, t)
+            pst = pr.advance(pp, pst, t_sample)
             a_ref = cond.a_s if kp is not None else (0.0, 0.0, 0.0)
             v_ext = v_ref if v_ref is not None else (
                 prev_out.p_ref_dot_hat_m_s if prev_out is not None else (0.0, 0.0, 0.0))
-            meas = pr.predicted_measurement(pp, pst, meas, v_ext, a_ref, force_hat)
+            meas = pr.predicted_measurement(pp, pst, meas, v_ext, a_ref, force_hat,
+                                            age_s=t - t_sample,
+                                            force_interval_n=f_interval if state_every > 1 else None)
+            if state_every > 1 and blend_tau_s > 0.0:
+                if new_sample and old_sample is not None and old_pst is not None:
+                    xo, to = old_sample
+                    m_old = Measurement(xo.p_ned_m, xo.v_ned_m_s, xo.r_body_to_ned, p_ref, v_ref,
+                                        a_ref_ned_m_s2=a_ref)
+                    old_pred = pr.predicted_measurement(pp, old_pst, m_old, v_ext, a_ref,
+                                                        force_hat, age_s=t - to)
+                    blend = pr.blend_step(blend, blend_tau_s, t, old_pred, meas)
+                meas = pr.blended(meas, blend, blend_tau_s, t)
         if state is None:
             state = init_state(cp, meas, t)
             state, out = step(cp, state, meas, 0.0)
