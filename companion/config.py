@@ -422,8 +422,11 @@ def _read_toml(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
 
 
 def load_config(path: str | Path) -> Config:
-    """Load a TOML config file; raises ``ConfigError`` naming the file and key on any problem."""
-    path = Path(path)
+    """Load a TOML config file, or a shipped config by name (``px4_sitl``, see
+    companion/config_files.py); raises ``ConfigError`` naming the file and key on any problem."""
+    from companion.config_files import resolve_config  # it imports ConfigError from here
+
+    path = resolve_config(path)
     return config_from_dict(_read_toml(path), source=str(path))
 
 

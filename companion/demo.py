@@ -15,10 +15,10 @@ from typing import Any
 
 from companion.app import RunRequest, run_flight
 from companion.config import Config, load_config
+from companion.config_files import config_path
 from companion.flight import FlightOptions
 
-ROOT = Path(__file__).resolve().parents[1]
-DEMO_CONFIG = ROOT / "configs" / "mock_case2.toml"
+DEMO_CONFIG = config_path("mock_case2")  # shipped: found in a checkout or installed
 TARGET_RATE_HZ = 20.0
 TARGET_NOISE_M = 0.005
 

@@ -19,9 +19,9 @@ from pathlib import Path
 from typing import Any
 
 from companion.config import Config, load_config
+from companion.config_files import config_path
 
-ROOT = Path(__file__).resolve().parents[2]
-DEFAULT_BASE = ROOT / "configs" / "identify_base.toml"
+DEFAULT_BASE = config_path("identify_base")  # shipped: found in a checkout or installed
 
 
 def add_identify_parser(sub: Any) -> None:
@@ -59,7 +59,7 @@ def _base_config(args: argparse.Namespace) -> tuple[Config | None, str | None]:
     if args.config:
         return load_config(args.config), args.config
     if args.target:
-        return load_config(DEFAULT_BASE), str(DEFAULT_BASE.relative_to(ROOT))
+        return load_config(DEFAULT_BASE), "identify_base (shipped)"
     from companion.flight import load_recorded_flight
     from companion.tlog import resolve_tlog, sidecar_path_for
 
