@@ -46,14 +46,27 @@ def _nonneg(text: str) -> float:
     return value
 
 
+def _version() -> str:
+    """The version of the distribution the mock ships in (it imports nothing from companion)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("companion")
+    except PackageNotFoundError:
+        return "(not installed)"
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="sitl-mock",
         description="Mock PX4 autopilot (system 1, MAVLink 2 over UDP) with a moving target.")
+    ap.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     ap.add_argument("--config", help="TOML configuration (default: built-in = configs/mock.toml)")
     ap.add_argument("--instance", type=int, default=0,
                     help="PX4 SITL instance N: ports 14540+N, 14580+N, 18570+N")
-    ap.add_argument("--bind", help="local address both links bind to (default 0.0.0.0)")
+    ap.add_argument("--bind", metavar="ADDRESS",
+                    help="local address both links bind to (default 127.0.0.1: this machine "
+                    "only; 0.0.0.0 answers every interface)")
     ap.add_argument("--onboard-port", type=_port, help="local port of the onboard link (14580)")
     ap.add_argument("--onboard-remote", type=_host_port,
                     help="HOST:PORT the onboard link sends to (127.0.0.1:14540)")

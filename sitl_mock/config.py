@@ -39,7 +39,7 @@ def _signed() -> Any:
 class LinkConfig:
     """UDP links, as PX4 SITL opens them (onboard = offboard API link, gcs = ground station)."""
 
-    bind_address: str = "0.0.0.0"  # local address both links bind to
+    bind_address: str = "127.0.0.1"  # local address both links bind to (0.0.0.0: every interface)
     onboard_local_port: int = 14580  # PX4 SITL: 14580 + instance
     onboard_remote_address: str = "127.0.0.1"
     onboard_remote_port: int = 14540  # PX4 SITL: 14540 + instance (MAVSDK / companion)

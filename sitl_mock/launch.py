@@ -105,7 +105,7 @@ def _start_once(extra: tuple[str, ...], timeout_s: float) -> MockProcess:
            "--status-interval", "0", *extra]
     err_file = tempfile.TemporaryFile(mode="w+", encoding="utf-8")
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=err_file, text=True,
-                            env=env, cwd=str(ROOT))
+                            env=env)  # the caller's folder: its relative paths stay its own
     mp = MockProcess(proc, ob, gcs, ob_remote, gcs_remote, stderr_file=err_file)
     deadline = time.monotonic() + timeout_s
     assert proc.stdout is not None
