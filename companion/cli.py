@@ -4,14 +4,18 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from companion import __version__
 from companion.config import Config, ConfigError, load_config, replace_section
+from companion.config_files import config_path, resolve_config
 
-DEFAULT_FLIGHT_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "mock_case2.toml"
+DEFAULT_FLIGHT_CONFIG = config_path("mock_case2")  # shipped: found in a checkout or installed
+LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
 
 
 def _add_simulate(sub: Any) -> None:
@@ -49,7 +53,7 @@ def _add_run(sub: Any) -> None:
     p.add_argument("--target", required=True, metavar="URL",
                    help="autopilot link: udp:HOST:PORT / udpin:HOST:PORT (listen), udpout:HOST:PORT")
     p.add_argument("--config", default=str(DEFAULT_FLIGHT_CONFIG),
-                   help="TOML config (default configs/mock_case2.toml; PX4 SITL: configs/px4_sitl.toml)")
+                   help="TOML config file or shipped name (default mock_case2; PX4 SITL: px4_sitl)")
     p.add_argument("--reference", choices=("follow-target", "local-position", "builtin"),
                    default="follow-target",
                    help="target reports: FOLLOW_TARGET or LOCAL_POSITION_NED of flight.target_sysid, "
@@ -96,7 +100,7 @@ def _add_demo(sub: Any) -> None:
     p.add_argument("--config", type=Path, default=None,
                    help="companion config (default configs/mock_case2.toml; "
                         "configs/mock_case2_lowrate.toml is the link profile)")
-    p.add_argument("--mock-config", type=Path, default=None, metavar="FILE",
+    p.add_argument("--mock-config", type=Path, default=None, metavar="FILE|NAME",
                    help="the mock's vehicle (sitl-mock --config; default configs/mock.toml); "
                         "configs/mock_px4sih.toml answers like PX4 SIH (fly it with "
                         "--config configs/px4_sitl.toml)")
@@ -161,6 +165,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Event-triggered, observer-based fuzzy tracking control over MAVLink "
         "(Kong, Liu, Zhao, Lam).",
     )
+    ap.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    ap.add_argument("--log-level", type=str.upper, choices=LOG_LEVELS, default="WARNING",
+                    help="level of the companion's python loggers on stderr (default WARNING)")
     sub = ap.add_subparsers(dest="command", required=True)
     _add_simulate(sub)
     _add_run(sub)
@@ -296,6 +303,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if args.mock_config is not None:  # a bad mock config: one line here, not a mock that won't start
         from sitl_mock.config import load_config as load_mock_config
 
+        args.mock_config = resolve_config(args.mock_config).resolve()  # a path or shipped name
         load_mock_config(args.mock_config)  # its ConfigError is a ValueError: rc 2, one line
     try:
         summary, ok = run_demo(args.duration, args.speed, args.log, not args.quiet, args.seed,
@@ -306,7 +314,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary))
     else:
-        source = cfg.source if cfg is not None else "configs/mock_case2.toml"
+        source = cfg.source if cfg is not None else "mock_case2"
         _print_flight(summary, f"companion demo: mock PX4, Case 2 ({source})")
         print_link_budget(summary)
     return 0 if ok else 1
@@ -318,8 +326,31 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     return cmd_identify(args)
 
 
+class _StderrHandler(logging.StreamHandler):  # type: ignore[type-arg]
+    """Writes to whatever ``sys.stderr`` is when a record comes (tests swap it)."""
+
+    @property  # type: ignore[override]
+    def stream(self) -> Any:
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, _value: Any) -> None:
+        pass
+
+
+def _configure_logging(level: str) -> None:
+    """Our loggers (``companion.*``) at ``level`` on stderr, one line per record."""
+    logger = logging.getLogger("companion")
+    logger.setLevel(level)
+    if not any(isinstance(h, _StderrHandler) for h in logger.handlers):  # main() may run again
+        handler = _StderrHandler()
+        handler.setFormatter(logging.Formatter("companion %(levelname)s %(name)s: %(message)s"))
+        logger.addHandler(handler)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    _configure_logging(args.log_level)
     from companion.linkbudget import cmd_linkbudget
     from companion.replay import cmd_replay
 
