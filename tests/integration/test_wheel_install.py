@@ -106,12 +106,16 @@ def test_the_installed_wheel_flies_the_demo_from_an_empty_folder(tmp_path: Path)
         "import json, companion, sitl_mock\n"
         "from companion.config import load_config\n"
         "from companion.config_files import shipped_dir\n"
+        "from companion.cli import DEFAULT_FLIGHT_CONFIG\n"
+        "from companion.identify.command import DEFAULT_BASE\n"
         f"cfg = load_config({PROBE!r})\n"
-        "print(json.dumps([companion.__file__, sitl_mock.__file__, str(shipped_dir()),"
-        " cfg.source, cfg.gains.k_r, load_config('px4_sitl').source]))")], cwd=empty).stdout)
-    for path in where[:4] + where[5:]:
+        "print(json.dumps([cfg.gains.k_r, companion.__file__, sitl_mock.__file__,"
+        " str(shipped_dir()), cfg.source, load_config('px4_sitl').source,"
+        " load_config(DEFAULT_FLIGHT_CONFIG).source, load_config(DEFAULT_BASE).source]))")],
+        cwd=empty).stdout)
+    assert where[0] == 6.5  # the probe's own value over its base's (extends across folders)
+    for path in where[1:]:  # run's and identify's defaults included
         assert Path(path).resolve().is_relative_to(purelib.resolve()), where
-    assert where[4] == 6.5  # the probe's own value over its base's (extends across folders)
 
     for script in ("companion", "sitl-mock"):
         out = _run([str(bin_dir / script), "--version"], cwd=empty).stdout
