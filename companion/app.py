@@ -38,6 +38,7 @@ from typing import Any
 
 from companion.config import Config
 from companion.flight import (
+    ClockTick,
     CommandAction,
     FinishedAction,
     FlightCore,
@@ -50,6 +51,7 @@ from companion.flight import (
     is_flight_input,
     start_record,
 )
+from companion.flight.clock import AutopilotClock
 from companion.io.udp import UdpLink, UdpOpenError, open_udp, parse_udp_url
 from companion.link import events as ev
 from companion.link.codec import signing_timestamp_10us
@@ -122,6 +124,8 @@ async def fly(
     t0 = loop.time()
     seq = 0
     stop_sent = False
+    ap_clock = AutopilotClock()  # the autopilot's time between samples ([predictor] bridge_hz)
+    last_tick_s: float | None = None
     # the autopilot link is read directly (one wake-up per datagram); a reference link, if any,
     # through a reader task into a deque that the loop drains (target reports are timestamped)
     ref_pending: deque[Any] = deque()
@@ -219,6 +223,8 @@ async def fly(
             for i, event in enumerate(events):
                 if i in stale:
                     continue
+                if isinstance(event, ev.LocalPosition):
+                    ap_clock.observe(event.time_boot_ms / 1000.0, now)
                 if isinstance(event, ev.AutopilotRebooted):
                     stats.autopilot_rebooted = True
                 if is_flight_input(event):
@@ -227,6 +233,10 @@ async def fly(
                     if event.kind == "heartbeat_gap":
                         stats.heartbeat_gaps += event.count
                     recorder.record_event("link_warning", warning=event.kind, count=event.count)
+            if core.bridge_hz > 0.0 and (t_ap := ap_clock.now(loop.time())) is not None and \
+                    (last_tick_s is None or t_ap - last_tick_s >= 1.0 / core.bridge_hz):
+                last_tick_s = t_ap  # between state samples: a step on the predictor's bridge
+                feed(ClockTick(t_ap), None)
             if stop.is_set() and not stop_sent:
                 stop_sent = True
                 feed(StopRequest("interrupted"), None)

@@ -59,12 +59,18 @@ class PredictorConfig:
 
     ``smith``: the controller sees the measured state propagated over ``horizon_scale x
     vehicle.rate_delay_s`` through the nominal model with the commands already sent
-    (companion/core/predictor.py).  Optional section: absent means ``kind = "none"``.
+    (companion/core/predictor.py); with ``bridge_hz`` > 0 it also steps between state samples,
+    predicting from the newest one over its age.  Optional section: absent means ``kind = "none"``.
     """
 
     kind: str = _spec(choices=("none", "smith"), required=False, default="none")
     horizon_scale: float = _spec(nonneg=True, required=False, default=1.0)
     substep_s: float = _spec(positive=True, required=False, default=0.005)
+    # control steps per second between state samples (0: one step per sample): over a narrow
+    # downlink the predictor bridges from the newest sample (issue 13)
+    bridge_hz: float = _spec(nonneg=True, required=False, default=0.0)
+    # the phasing out of a new sample's step in the bridged state, s (0: none)
+    blend_tau_s: float = _spec(nonneg=True, required=False, default=0.05)
 
 
 @dataclass(frozen=True, slots=True)
@@ -379,11 +385,16 @@ def _check_cross(cfg: Config) -> None:
         )
     if cfg.flight.dt_min_s >= cfg.flight.dt_max_s:
         raise ConfigError(f"{src}: 'flight.dt_min_s' must be below 'flight.dt_max_s'")
-    if not 1.0 / cfg.flight.dt_max_s <= cfg.flight.state_stream_hz <= 1.0 / cfg.flight.dt_min_s:
+    bridged = cfg.predictor.kind != "none" and cfg.predictor.bridge_hz > 0.0
+    step_hz, step_key = (cfg.predictor.bridge_hz, "predictor.bridge_hz") if bridged else \
+        (cfg.flight.state_stream_hz, "flight.state_stream_hz")  # the control step's rate
+    if not 1.0 / cfg.flight.dt_max_s <= step_hz <= 1.0 / cfg.flight.dt_min_s:
         raise ConfigError(
-            f"{src}: 'flight.state_stream_hz' must lie in [1 / dt_max_s, 1 / dt_min_s], "
-            f"got {cfg.flight.state_stream_hz:g} Hz"
-        )
+            f"{src}: '{step_key}' must lie in [1 / dt_max_s, 1 / dt_min_s], got {step_hz:g} Hz"
+            + ("" if bridged else " (slower state needs [predictor] kind = \"smith\" and "
+               "bridge_hz)"))
+    if cfg.predictor.bridge_hz > 0.0 and cfg.predictor.kind == "none":
+        raise ConfigError(f"{src}: 'predictor.bridge_hz' needs 'predictor.kind' = \"smith\"")
     if not 0 < cfg.flight.target_sysid < 256:
         raise ConfigError(f"{src}: 'flight.target_sysid' must be a MAVLink system id 1..255")
     if cfg.reference.z_sign not in (1.0, -1.0):

@@ -326,3 +326,57 @@ def blended(m: Measurement, b: Blend | None, tau_s: float, t_s: float) -> Measur
                  m.p_ned_m[2] + k * b.dp_m[2]),
         v_ned_m_s=(m.v_ned_m_s[0] + k * b.dv_m_s[0], m.v_ned_m_s[1] + k * b.dv_m_s[1],
                    m.v_ned_m_s[2] + k * b.dv_m_s[2]))
+
+
+class Sample(NamedTuple):
+    """A state sample as measured: p (m), v (m/s), R body->NED, and its autopilot time (s)."""
+
+    p_ned_m: Vec3
+    v_ned_m_s: Vec3
+    r_body_to_ned: Mat3
+    t_s: float
+
+
+class BridgeState(NamedTuple):
+    """What bridging keeps between control steps (see :func:`bridged_measurement`)."""
+
+    sample: Sample | None = None  # the newest sample
+    force_interval_n: Vec3 | None = None  # the model's thrust force over the interval it closed
+    blend: Blend | None = None
+
+
+def bridged_measurement(p: PredictorParams, b: BridgeState, s: PredictorState, sample: Sample,
+                        ref: Measurement, v_ref_ned_m_s: Vec3, t_now_s: float, force_hat_n: Vec3,
+                        blend_tau_s: float) -> tuple[Measurement, BridgeState, PredictorState]:
+    """The controller's input at ``t_now_s`` from the newest state ``sample``, however old.
+
+    For state samples slower than the control steps (a narrow or lossy downlink): each step
+    predicts from the newest sample over its age plus the horizon; a new sample closes the
+    previous interval for the disturbance observer (:func:`interval_force`, Measurement.t_do_s)
+    and its step against the old prediction is phased out over ``blend_tau_s`` (:class:`Blend`;
+    0: no phasing).  ``ref`` carries the reference now (p_ref, v_ref for the controller,
+    a_ref); ``v_ref_ned_m_s`` is p_d_dot now.  Returns the measurement and the new bridge and
+    predictor states (``s`` is advanced to the sample's time here).
+    """
+    old = b.sample
+    new = old is None or sample.t_s != old.t_s
+    f_int, blend, old_s = b.force_interval_n, b.blend, None
+    if new and old is not None and s.t_s is not None and sample.t_s > old.t_s:
+        f_int = interval_force(p, s, old.p_ned_m, old.v_ned_m_s, old.r_body_to_ned, force_hat_n,
+                               sample.t_s)
+        old_s = s
+    s = advance(p, s, sample.t_s)
+    a_ref = ref.a_ref_ned_m_s2
+
+    def at(smp: Sample, st: PredictorState, f: Vec3 | None) -> Measurement:
+        m = Measurement(smp.p_ned_m, smp.v_ned_m_s, smp.r_body_to_ned, ref.p_ref_ned_m,
+                        ref.v_ref_ned_m_s, a_ref_ned_m_s2=a_ref)
+        return predicted_measurement(p, st, m, v_ref_ned_m_s, a_ref, force_hat_n,
+                                     age_s=t_now_s - smp.t_s, force_interval_n=f)
+
+    meas = at(sample, s, f_int if f_int is not None else force_at_vehicle(s, sample.r_body_to_ned))
+    if blend_tau_s > 0.0:
+        if old_s is not None and old is not None:
+            blend = blend_step(blend, blend_tau_s, t_now_s, at(old, old_s, None), meas)
+        meas = blended(meas, blend, blend_tau_s, t_now_s)
+    return meas, BridgeState(sample, f_int, blend), s

@@ -16,6 +16,7 @@ from typing import Any
 from companion.config import Config, config_from_dict
 from companion.flight.core import FlightCore, FlightOptions
 from companion.flight.inputs import (
+    ClockTick,
     CommandAction,
     FinishedAction,
     NoteAction,
@@ -28,7 +29,7 @@ from companion.flight.inputs import (
 )
 
 __all__ = [
-    "CommandAction", "FinishedAction", "FlightCore", "FlightOptions", "NoteAction",
+    "ClockTick", "CommandAction", "FinishedAction", "FlightCore", "FlightOptions", "NoteAction",
     "SetpointAction", "StepAction", "StopRequest", "decode_input", "encode_input",
     "is_flight_input", "load_recorded_flight", "rerun", "rerun_recorded", "start_record",
 ]

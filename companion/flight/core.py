@@ -44,6 +44,7 @@ from companion.flight.commanding import CommandsMixin
 from companion.flight.flying import FlyingMixin
 from companion.flight.inputs import (
     Action,
+    ClockTick,
     FinishedAction,
     NoteAction,
     SetpointAction,
@@ -121,6 +122,11 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin):
         self._att: ev.AttitudeQuaternion | None = None
         self._pos: ev.LocalPosition | None = None
         self._t_ms: int | None = None  # time_boot_ms of the last control step
+        # bridging between state samples ([predictor] bridge_hz; companion/core/predictor.py)
+        self.bridge_hz = cfg.predictor.bridge_hz if self.pp is not None else 0.0
+        self._bridge = pr.BridgeState()
+        self._now_s: float | None = None  # the driver's latest ClockTick, autopilot s
+        self._t_ctl_s: float | None = None  # time of the last control step, autopilot s
         self._t_s: float | None = None  # newest autopilot time, s
         self._entry_start_s: float | None = None
         self._last_entry_s: float | None = None
@@ -183,10 +189,23 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin):
             out.append(NoteAction("info", f"first target report ({e.source} of system {e.sysid}, "
                                   f"{e.time_source} time)"))
 
+    def _on_tick(self, e: ClockTick, out: list[Action]) -> None:
+        """Between state samples: a control step on the predictor's bridge, at bridge_hz."""
+        if self._now_s is None or e.t_s > self._now_s:
+            self._now_s = e.t_s
+        if self.bridge_hz <= 0.0 or self.phase != "flying" or self._pos is None \
+                or self._t_ctl_s is None or e.t_s - self._t_ctl_s < 1.0 / self.bridge_hz - 1e-9:
+            return
+        target = self.ref.at(e.t_s) if (self.ref.has_reports or self.opt.reference == "builtin") \
+            else None
+        self._control(self._pos, e.t_s, target, out)
+
     def _on_position(self, e: ev.LocalPosition, out: list[Action]) -> None:
         self._pos = e
         self._clock(e.time_boot_ms)
         t = e.time_boot_ms / 1000.0
+        if self.bridge_hz > 0.0 and self._now_s is not None and self._now_s > t:
+            t = self._now_s  # the sample is this old already: act for now
         target = self.ref.at(t) if (self.ref.has_reports or self.opt.reference == "builtin") \
             else None
         self._retry_due(t, out)
@@ -325,6 +344,7 @@ _HANDLERS: dict[str, Callable[[FlightCore, Any, list[Action]], None]] = {
     "AttitudeQuaternion": FlightCore._on_attitude,
     "TargetReport": FlightCore._on_target,
     "LocalPosition": FlightCore._on_position,
+    "ClockTick": FlightCore._on_tick,
     "CommandAck": FlightCore._on_ack,
     "CommandTimeout": FlightCore._on_timeout,
     "ModeChanged": FlightCore._on_mode,

@@ -55,16 +55,25 @@ class FlyingMixin:
         a_ref = target.a_ned_m_s2 if (self.sub_phase == "track" and target is not None) \
             else ZERO3
         m = Measurement(p, e.v_ned_m_s, r, p_ref, v_ctl, a_ref_ned_m_s2=a_ref)
-        if self.pp is not None:  # act on the state the command will meet: t + delay
+        if self.pp is not None and self.bridge_hz > 0.0:  # from the newest sample, however old
+            sample = pr.Sample(p, e.v_ned_m_s, r, e.time_boot_ms / 1000.0)
+            m, self._bridge, self._pst = pr.bridged_measurement(
+                self.pp, self._bridge, self._pst, sample, m, v_ref, t, self._force_hat,
+                self.cfg.predictor.blend_tau_s)
+        elif self.pp is not None:  # act on the state the command will meet: t + delay
             self._pst = pr.advance(self.pp, self._pst, t)
             m = pr.predicted_measurement(self.pp, self._pst, m, v_ref, a_ref, self._force_hat)
         if self._ctl is None:
             self._ctl = init_state(self.cp, m, t, self._d_hat0)
             dt = 0.0
+        elif self.bridge_hz > 0.0:
+            dt = min(max(t - (self._t_ctl_s if self._t_ctl_s is not None else t), fl.dt_min_s),
+                     fl.dt_max_s)
         else:
             dt = (e.time_boot_ms - (self._t_ms or e.time_boot_ms)) / 1000.0
             dt = min(max(dt, fl.dt_min_s), fl.dt_max_s)
         self._t_ms = e.time_boot_ms
+        self._t_ctl_s = t
         self._ctl, o = step(self.cp, self._ctl, m, dt)
         self._force_hat = (o.d_hat_n[0] + o.varpi_theta_n[0], o.d_hat_n[1] + o.varpi_theta_n[1],
                            o.d_hat_n[2] + o.varpi_theta_n[2])

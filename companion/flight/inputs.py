@@ -29,6 +29,16 @@ from companion.link import events as ev
 
 
 @dataclass(frozen=True, slots=True)
+class ClockTick:
+    """The driver's estimate of the autopilot's time now, s: the newest state sample's
+    time_boot_ms plus the time since it arrived (at the autopilot clock's rate).  Between
+    samples it lets the core step the controller on the predictor's bridge ([predictor]
+    bridge_hz); recorded like every input, so a re-run sees the same instants."""
+
+    t_s: float
+
+
+@dataclass(frozen=True, slots=True)
 class StopRequest:
     """Ctrl-C / SIGTERM / end of the run asked by the driver: land now."""
 
@@ -38,7 +48,7 @@ class StopRequest:
 FlightInput = (
     ev.AutopilotConnected | ev.AutopilotLost | ev.LocalPosition | ev.AttitudeQuaternion
     | ev.TargetReport | ev.CommandAck | ev.CommandTimeout | ev.ModeChanged | ev.ArmedChanged
-    | ev.LandedState | ev.AutopilotRebooted | StopRequest
+    | ev.LandedState | ev.AutopilotRebooted | StopRequest | ClockTick
 )
 
 INPUT_TYPES: Mapping[str, type] = {
@@ -46,7 +56,7 @@ INPUT_TYPES: Mapping[str, type] = {
     for cls in (
         ev.AutopilotConnected, ev.AutopilotLost, ev.LocalPosition, ev.AttitudeQuaternion,
         ev.TargetReport, ev.CommandAck, ev.CommandTimeout, ev.ModeChanged, ev.ArmedChanged,
-        ev.LandedState, ev.AutopilotRebooted, StopRequest,
+        ev.LandedState, ev.AutopilotRebooted, StopRequest, ClockTick,
     )
 }
 

@@ -97,7 +97,7 @@ def run(
     use_kf_velocity = kp is not None and cfg.conditioning.velocity_source == "conditioner"
     cond = initial_conditioner()
     held_ref: tuple[float, float, float] | None = None
-    x = dynamics.initial_state(sim.p0_ned_m, sim.v0_ned_m_s)
+    x = x0 = dynamics.initial_state(sim.p0_ned_m, sim.v0_ned_m_s)
     m_o, m_true = cp.m_o_kg, pc.mass_kg
     rate_tau = pc.rate_tau_s
     thrust_tau = pc.thrust_tau_s
@@ -108,10 +108,8 @@ def run(
         raise ValueError(f"uplink delay must be >= 0, got {uplink_delay_s}")
     pending: list[tuple[float, tuple[float, float, float]]] = []
     state_every = 1 if state_rate_hz <= 0.0 else max(1, int(round(1.0 / (state_rate_hz * dt))))
-    sample = None  # the newest state sample (x, t) the controller has
-    f_interval: tuple[float, float, float] | None = None  # the model's force between samples
-    old_pst = None
-    blend: pr.Blend | None = None
+    sample = pr.Sample(x0.p_ned_m, x0.v_ned_m_s, x0.r_body_to_ned, 0.0)  # the newest one
+    bridge = pr.BridgeState()
     blend_tau_s = 1.0 / state_rate_hz if state_rate_hz > 0.0 else 0.0
     om: tuple[float, ...] = (0.0, 0.0, 0.0)
 
@@ -137,35 +135,20 @@ def run(
             cond, p_ref, v_cond = reference_at(kp, cond, t)
             if use_kf_velocity:
                 v_ref = v_cond
-        new_sample = k % state_every == 0
-        old_sample = sample
-        if new_sample:
-            if pp is not None and state_every > 1 and sample is not None and pst.t_s is not None:
-                xp = sample[0]  # (27) once per sample: the model's force over the interval
-                f_interval = pr.interval_force(pp, pst, xp.p_ned_m, xp.v_ned_m_s,
-                                               xp.r_body_to_ned, force_hat, t)
-                old_pst = pst
-            sample = (x, t)
-        xs, t_sample = sample  # type: ignore[misc]
-        meas = Measurement(xs.p_ned_m, xs.v_ned_m_s, xs.r_body_to_ned, p_ref, v_ref,
+        if k % state_every == 0:
+            sample = pr.Sample(x.p_ned_m, x.v_ned_m_s, x.r_body_to_ned, t)
+        meas = Measurement(sample.p_ned_m, sample.v_ned_m_s, sample.r_body_to_ned, p_ref, v_ref,
                            a_ref_ned_m_s2=cond.a_s if kp is not None else (0.0, 0.0, 0.0))
         if pp is not None:
-            pst = pr.advance(pp, pst, t_sample)
-            a_ref = cond.a_s if kp is not None else (0.0, 0.0, 0.0)
             v_ext = v_ref if v_ref is not None else (
                 prev_out.p_ref_dot_hat_m_s if prev_out is not None else (0.0, 0.0, 0.0))
-            meas = pr.predicted_measurement(pp, pst, meas, v_ext, a_ref, force_hat,
-                                            age_s=t - t_sample,
-                                            force_interval_n=f_interval if state_every > 1 else None)
-            if state_every > 1 and blend_tau_s > 0.0:
-                if new_sample and old_sample is not None and old_pst is not None:
-                    xo, to = old_sample
-                    m_old = Measurement(xo.p_ned_m, xo.v_ned_m_s, xo.r_body_to_ned, p_ref, v_ref,
-                                        a_ref_ned_m_s2=a_ref)
-                    old_pred = pr.predicted_measurement(pp, old_pst, m_old, v_ext, a_ref,
-                                                        force_hat, age_s=t - to)
-                    blend = pr.blend_step(blend, blend_tau_s, t, old_pred, meas)
-                meas = pr.blended(meas, blend, blend_tau_s, t)
+            if state_every > 1:  # slow state: bridge from the newest sample
+                meas, bridge, pst = pr.bridged_measurement(pp, bridge, pst, sample, meas, v_ext, t,
+                                                           force_hat, blend_tau_s)
+            else:
+                pst = pr.advance(pp, pst, t)
+                meas = pr.predicted_measurement(pp, pst, meas, v_ext, meas.a_ref_ned_m_s2,
+                                                force_hat)
         if state is None:
             state = init_state(cp, meas, t)
             state, out = step(cp, state, meas, 0.0)

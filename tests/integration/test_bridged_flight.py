@@ -1,0 +1,54 @@
+"""Issue 13 item 3 over real UDP: the mock sends its state at 10 Hz, the companion steps the
+controller at 100 Hz on the predictor's bridge ([predictor] bridge_hz), tracks, lands, and the
+recorded inputs (ClockTick included) re-run to the same setpoints."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _companion(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    return subprocess.run([sys.executable, "-m", "companion", *args], capture_output=True,
+                          text=True, timeout=240, env=env, cwd=str(cwd), check=False)
+
+
+@pytest.mark.integration
+def test_ten_hz_state_bridged_flight_tracks_lands_and_reruns(tmp_path: Path) -> None:
+    cfg = tmp_path / "bridged.toml"
+    cfg.write_text(f'extends = "{ROOT / "configs" / "mock_case2.toml"}"\n'
+                   "[flight]\nstate_stream_hz = 10.0\n"
+                   '[predictor]\nkind = "smith"\nbridge_hz = 100.0\n')
+    proc = _companion("demo", "--config", str(cfg), "--duration", "8", "--json", "--quiet",
+                      "--log", str(tmp_path / "log"), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    s = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert s["landed"] and s["offboard_failsafes"] == 0
+    # measured (15 s, load ~7): 0.053 m true error at 6.6 setpoints/s; a 10 Hz state without the
+    # bridge is refused by the config (the controller's dt would be 100 ms)
+    assert s["rmse_true_ep_m"] is not None and s["rmse_true_ep_m"] < 0.12, s
+    tlog = next((tmp_path / "log").glob("*.tlog"))
+    side = tlog.with_suffix(".jsonl")
+    ticks = sum(1 for line in side.open() if '"ClockTick"' in line)
+    steps = sum(1 for line in side.open() if line.startswith('{"k":"step"') or '"k": "step"' in line)
+    assert ticks > 200 and steps > 5 * 8 * 10  # far more control steps than state samples
+    verify = _companion("replay", str(tlog), "--verify", cwd=tmp_path)
+    assert verify.returncode == 0 and "verify: OK" in verify.stdout, verify.stdout + verify.stderr
+
+
+def test_slow_state_without_the_bridge_is_refused(tmp_path: Path) -> None:
+    from companion.config import ConfigError, load_config
+
+    cfg = tmp_path / "slow.toml"
+    cfg.write_text(f'extends = "{ROOT / "configs" / "mock_case2.toml"}"\n'
+                   "[flight]\nstate_stream_hz = 10.0\n")
+    with pytest.raises(ConfigError, match="bridge_hz"):
+        load_config(cfg)
