@@ -14,25 +14,25 @@ and ``a_peer`` = the port the companion listens on; start the mock with ``--onbo
 
 Shape (as ../shared/STYLE.md asks): :class:`FaultModel` is sans-I/O -- it is fed
 ``push(t_s, data)`` and asked ``pop_due(t_s)``, reads no clock and draws only from the
-``numpy.random.Generator`` it is given, so its unit tests are deterministic.  :class:`Relay` is
-the thin asyncio edge (sockets, ``loop.time()``, one timer).  :class:`RelayThread` runs a relay
-in a background thread for blocking tests and benchmarks; ``python -m tests.faults.relay`` runs
-one from the command line.
+``numpy.random.Generator`` it is given, so its unit tests are deterministic.  The asyncio edge
+(sockets, ``loop.time()``, one timer) is companion/io/relay.py, shared with the radio link
+emulator (companion/linkemu); :class:`FaultPair` makes the two directions its channel.
+:class:`RelayThread` runs a relay in a background thread for blocking tests and benchmarks;
+``python -m tests.faults.relay`` runs one from the command line.
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
-import functools
 import heapq
-import threading
-from dataclasses import asdict, dataclass, field, replace
-from typing import Any, Self
+from dataclasses import asdict, dataclass, replace
+from typing import Any
 
 import numpy as np
 
-Address = tuple[str, int]
+from companion.io import relay as io_relay
+from companion.io.relay import Address, Relay
 
 
 @dataclass(frozen=True, slots=True)
@@ -132,164 +132,69 @@ class FaultModel:
         return len(self._heap)
 
 
-# ------------------------------------------------------------------ the asyncio edge
-class _Side(asyncio.DatagramProtocol):
-    def __init__(self, relay: Relay, side: int) -> None:
-        self.relay = relay
-        self.side = side
+class FaultPair:
+    """Both directions as one channel of :mod:`companion.io.relay` (0: a_to_b, 1: b_to_a)."""
 
-    def datagram_received(self, data: bytes, addr: Any) -> None:
-        self.relay._on_datagram(self.side, data, (addr[0], addr[1]))
+    def __init__(self, a_to_b: FaultModel, b_to_a: FaultModel) -> None:
+        self.models = (a_to_b, b_to_a)
 
-    def error_received(self, exc: Exception) -> None:
-        self.relay.send_errors += 1
+    def push(self, direction: int, data: bytes, t_s: float) -> None:
+        self.models[direction].push(t_s, data)
 
+    def pop_due(self, t_s: float) -> list[tuple[int, bytes]]:
+        return [(d, data) for d, m in enumerate(self.models) for data in m.pop_due(t_s)]
 
-@dataclass(slots=True)
-class Relay:
-    """Two UDP sockets and a fault model per direction; build it with :func:`open_relay`."""
-
-    models: tuple[FaultModel, FaultModel]  # (a_to_b, b_to_a)
-    peers: list[Address | None]  # [a_peer, b_peer]
-    transports: list[asyncio.DatagramTransport] = field(default_factory=list)
-    ports: list[int] = field(default_factory=list)
-    send_errors: int = 0
-    no_peer: int = 0  # datagrams due while the destination was not known yet
-    _loop: asyncio.AbstractEventLoop | None = None
-    _t0: float = 0.0
-    _timer: asyncio.TimerHandle | None = None
-    _timer_at: float = float("inf")
-    _learn: tuple[bool, bool] = (True, True)  # a side whose peer was not configured
-
-    @property
-    def a_port(self) -> int:
-        return self.ports[0]
-
-    @property
-    def b_port(self) -> int:
-        return self.ports[1]
-
-    def now_s(self) -> float:
-        assert self._loop is not None
-        return self._loop.time() - self._t0
-
-    def _on_datagram(self, side: int, data: bytes, addr: Address) -> None:
-        if self.peers[side] is None or self._learn[side]:
-            self.peers[side] = addr
-        self.models[side].push(self.now_s(), data)
-        self._flush()
-
-    def _flush(self) -> None:
-        if self._timer is not None:
-            self._timer.cancel()
-        self._timer, self._timer_at = None, float("inf")
-        t = self.now_s()
-        for side, model in enumerate(self.models):
-            out_side = 1 - side
-            dest = self.peers[out_side]
-            for data in model.pop_due(t):
-                if dest is None:
-                    self.no_peer += 1
-                else:
-                    self.transports[out_side].sendto(data, dest)
-        self._arm_timer()
-
-    def _arm_timer(self) -> None:
+    def next_due_s(self) -> float | None:
         dues = [d for d in (m.next_due_s() for m in self.models) if d is not None]
-        if not dues or self._loop is None:
-            return
-        due = min(dues)
-        if due < self._timer_at:
-            if self._timer is not None:
-                self._timer.cancel()
-            self._timer_at = due
-            self._timer = self._loop.call_at(self._t0 + due, self._flush)
+        return min(dues) if dues else None
 
     def stats(self) -> dict[str, dict[str, int]]:
         return {"a_to_b": asdict(self.models[0].stats), "b_to_a": asdict(self.models[1].stats)}
 
-    def blackout(self, after_s: float, duration_s: float) -> None:
-        """Both directions go dark ``after_s`` from now, for ``duration_s`` (s)."""
-        start = self.now_s() + after_s
+    def pending(self) -> int:
+        return sum(m.pending() for m in self.models)
+
+    def blackout(self, start_s: float, duration_s: float) -> None:
         for model in self.models:
-            model.profile = replace(model.profile, blackout_start_s=start,
+            model.profile = replace(model.profile, blackout_start_s=start_s,
                                     blackout_s=duration_s)
 
-    def close(self) -> None:
-        if self._timer is not None:
-            self._timer.cancel()
-        for t in self.transports:
-            t.close()
-        self.transports = []
 
-
+# ------------------------------------------------------------------ the asyncio edge
 async def open_relay(a_peer: Address | None, b_peer: Address | None,
                      a_to_b: FaultProfile = FaultProfile(), b_to_a: FaultProfile = FaultProfile(),
                      seed: int = 0, bind: str = "127.0.0.1", a_port: int = 0,
                      b_port: int = 0) -> Relay:
-    """Bind both sides (port 0: any free port) and start relaying.
+    """Bind both sides (port 0: any free port) and start relaying (companion.io.relay's edge).
 
     A configured peer is fixed; a ``None`` peer is the last address that sent to that side.
     Each direction draws from its own generator, spawned from ``seed``."""
     rng_ab, rng_ba = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
-    relay = Relay((FaultModel(a_to_b, rng_ab), FaultModel(b_to_a, rng_ba)), [a_peer, b_peer])
-    relay._learn = (a_peer is None, b_peer is None)
-    loop = asyncio.get_running_loop()
-    relay._loop = loop
-    for side, port in ((0, a_port), (1, b_port)):
-        transport, _ = await loop.create_datagram_endpoint(
-            functools.partial(_Side, relay, side), local_addr=(bind, port))
-        relay.transports.append(transport)  # type: ignore[arg-type]
-        relay.ports.append(transport.get_extra_info("sockname")[1])
-    relay._t0 = loop.time()
-    return relay
+    pair = FaultPair(FaultModel(a_to_b, rng_ab), FaultModel(b_to_a, rng_ba))
+    return await io_relay.open_relay(pair, a_peer, b_peer, bind=bind, a_port=a_port,
+                                     b_port=b_port)
 
 
-class RelayThread:
-    """A relay on its own event loop in a daemon thread (for blocking tests and benchmarks).
+class RelayThread(io_relay.RelayThread):
+    """A fault relay in a daemon thread: ``with RelayThread(a_peer, b_peer, a_to_b=...,
+    b_to_a=..., seed=1) as r:`` then ``r.a_port`` / ``r.b_port``; ``r.stats()`` is safe to call
+    at any time."""
 
-    ``with RelayThread(a_peer, b_peer, a_to_b=..., b_to_a=..., seed=1) as r:`` then use
-    ``r.a_port`` / ``r.b_port``; ``r.stats()`` is safe to call at any time."""
-
-    def __init__(self, a_peer: Address | None, b_peer: Address | None, **kwargs: Any) -> None:
-        self._args = (a_peer, b_peer)
-        self._kwargs = kwargs
-        self._loop = asyncio.new_event_loop()
-        self._thread = threading.Thread(target=self._loop.run_forever, daemon=True)
-        self.relay: Relay | None = None
-
-    def start(self) -> Self:
-        self._thread.start()
-        fut = asyncio.run_coroutine_threadsafe(open_relay(*self._args, **self._kwargs),
-                                               self._loop)
-        self.relay = fut.result(timeout=10)
-        return self
-
-    @property
-    def a_port(self) -> int:
-        assert self.relay is not None
-        return self.relay.a_port
-
-    @property
-    def b_port(self) -> int:
-        assert self.relay is not None
-        return self.relay.b_port
-
-    def call(self, fn: Any, *args: Any) -> Any:
-        """``fn(*args)`` run in the relay's thread (its state is not shared across threads)."""
-
-        async def _call() -> Any:
-            return fn(*args)
-
-        return asyncio.run_coroutine_threadsafe(_call(), self._loop).result(timeout=10)
+    def __init__(self, a_peer: Address | None, b_peer: Address | None, *,
+                 a_to_b: FaultProfile = FaultProfile(), b_to_a: FaultProfile = FaultProfile(),
+                 seed: int = 0, **kwargs: Any) -> None:
+        rng_ab, rng_ba = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
+        self.pair = FaultPair(FaultModel(a_to_b, rng_ab), FaultModel(b_to_a, rng_ba))
+        super().__init__(self.pair, a_peer, b_peer, **kwargs)
 
     def stats(self) -> dict[str, dict[str, int]]:
-        assert self.relay is not None
-        return self.call(self.relay.stats)
+        return self.call(self.pair.stats)  # type: ignore[no-any-return]
 
     def blackout(self, after_s: float, duration_s: float) -> None:
+        """Both directions go dark ``after_s`` from now, for ``duration_s`` (s)."""
         assert self.relay is not None
-        self.call(self.relay.blackout, after_s, duration_s)
+        relay = self.relay
+        self.call(lambda: self.pair.blackout(relay.now_s() + after_s, duration_s))
 
     def pending(self) -> int:
         return self.snapshot()[1]
@@ -297,27 +202,7 @@ class RelayThread:
     def snapshot(self) -> tuple[dict[str, dict[str, int]], int]:
         """The counts and the number of datagrams still held, read together in the relay's thread
         (read one after the other, a datagram can be delivered in between)."""
-        assert self.relay is not None
-        relay = self.relay
-
-        def _snapshot() -> tuple[dict[str, dict[str, int]], int]:
-            return relay.stats(), sum(m.pending() for m in relay.models)
-
-        return self.call(_snapshot)  # type: ignore[no-any-return]
-
-    def stop(self) -> None:
-        if self.relay is not None:
-            self._loop.call_soon_threadsafe(self.relay.close)
-        self._loop.call_soon_threadsafe(self._loop.stop)
-        self._thread.join(timeout=10)
-        if not self._thread.is_alive():
-            self._loop.close()
-
-    def __enter__(self) -> Self:
-        return self.start()
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
+        return self.call(lambda: (self.pair.stats(), self.pair.pending()))  # type: ignore[no-any-return]
 
 
 # Named profiles of issue 7 (the same for both directions unless a caller says otherwise).
@@ -357,7 +242,7 @@ def main(argv: list[str] | None = None) -> int:
         try:
             await asyncio.sleep(args.duration if args.duration > 0 else 1e9)
         finally:
-            print(f"relay stats {relay.stats()}", flush=True)
+            print(f"relay stats {relay.channel.stats()}", flush=True)
             relay.close()
 
     try:
