@@ -100,6 +100,9 @@ def _add_demo(sub: Any) -> None:
                    help="the mock's vehicle (sitl-mock --config; default configs/mock.toml); "
                         "configs/mock_px4sih.toml answers like PX4 SIH (fly it with "
                         "--config configs/px4_sitl.toml)")
+    p.add_argument("--link", metavar="NAME", default=None,
+                   help="fly through `companion link-emulator` with this profile "
+                        "(configs/links/NAME.toml: wifi, sik57600, sik57600_lossy, lte, delay100)")
 
 
 def _add_tradeoff(sub: Any) -> None:
@@ -170,6 +173,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_linkbudget_parser(sub)
     add_replay_parser(sub)
+    from companion.linkemu.command import add_link_emulator_parser
+
+    add_link_emulator_parser(sub)
     _add_tradeoff(sub)
     _add_identify(sub)
     return ap
@@ -297,9 +303,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
         from sitl_mock.config import load_config as load_mock_config
 
         load_mock_config(args.mock_config)  # its ConfigError is a ValueError: rc 2, one line
+    if args.link is not None:  # a bad profile: one line here, not an emulator that won't start
+        from companion.linkemu.profile import load_profile
+
+        load_profile(args.link)
     try:
         summary, ok = run_demo(args.duration, args.speed, args.log, not args.quiet, args.seed,
-                               cfg=cfg, mock_config=args.mock_config)
+                               cfg=cfg, mock_config=args.mock_config, link=args.link)
     except RunError as exc:
         print(f"companion demo: error: {exc}", file=sys.stderr)
         return 1
@@ -309,6 +319,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
         source = cfg.source if cfg is not None else "configs/mock_case2.toml"
         _print_flight(summary, f"companion demo: mock PX4, Case 2 ({source})")
         print_link_budget(summary)
+        if summary.get("link_emulator"):
+            from companion.linkemu.edge import format_report
+
+            print(format_report(summary["link_emulator"]))
     return 0 if ok else 1
 
 
@@ -321,11 +335,12 @@ def _cmd_identify(args: argparse.Namespace) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     from companion.linkbudget import cmd_linkbudget
+    from companion.linkemu.command import cmd_link_emulator
     from companion.replay import cmd_replay
 
     handlers = {"simulate": cmd_simulate, "run": cmd_run, "demo": cmd_demo,
                 "link-budget": cmd_linkbudget, "replay": cmd_replay, "tradeoff": cmd_tradeoff,
-                "identify": _cmd_identify}
+                "identify": _cmd_identify, "link-emulator": cmd_link_emulator}
     try:
         return handlers[args.command](args)
     except (ConfigError, ValueError) as exc:

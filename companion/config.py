@@ -326,7 +326,13 @@ def _check_number(x: float, meta: Any, where: str) -> None:
 
 
 def _build_section(name: str, table: Any, source: str) -> Any:
-    cls = _SECTION_TYPES[name]
+    return build_table(_SECTION_TYPES[name], name, table, source)
+
+
+def build_table(cls: Any, name: str, table: Any, source: str) -> Any:
+    """One TOML table into the frozen dataclass ``cls`` whose fields are made with ``_spec``:
+    unknown and missing keys, wrong types and out-of-range values refused, naming ``[name]``
+    and ``source``.  Public so that other TOML files (link profiles) get the same checks."""
     if not isinstance(table, dict):
         raise ConfigError(f"{source}: [{name}] must be a table")
     known = {f.name: f for f in fields(cls)}

@@ -25,14 +25,17 @@ TARGET_NOISE_M = 0.005
 
 def run_demo(duration_s: float, speed: float, log_dir: Path, verbose: bool,
              seed: int = 1, cfg: Config | None = None, target_rate_hz: float = TARGET_RATE_HZ,
-             stem: str | None = None,
-             mock_config: Path | None = None) -> tuple[dict[str, Any], bool]:
+             stem: str | None = None, mock_config: Path | None = None,
+             link: str | None = None) -> tuple[dict[str, Any], bool]:
     """Start the mock, fly, stop the mock; returns (summary, ok).
 
     ``cfg`` (default configs/mock_case2.toml), the target's report rate and the log stem are
     parameters so that benchmarks/compare.py flies exactly this flight with other settings;
     ``mock_config`` is the mock's own configuration (``sitl-mock --config``; default its
-    built-in vehicle, e.g. configs/mock_px4sih.toml for the PX4 SIH-like one).
+    built-in vehicle, e.g. configs/mock_px4sih.toml for the PX4 SIH-like one).  ``link``: a
+    profile of configs/links (or a .toml path); the flight then goes through a ``companion
+    link-emulator`` child between the mock and the companion (:func:`_start_link`), seeded with
+    ``seed``, and the summary gains its counts under ``link_emulator``.
     """
     from sitl_mock.launch import start_mock
 
@@ -43,16 +46,27 @@ def run_demo(duration_s: float, speed: float, log_dir: Path, verbose: bool,
     log_dir.mkdir(parents=True, exist_ok=True)
     truth = log_dir / f"{stem}.truth.jsonl"
     mock_args = ("--config", str(mock_config)) if mock_config is not None else ()
+    link_ports = _link_ports() if link is not None else None
+    if link_ports is not None:  # the mock sends to the emulator, not to the companion
+        mock_args += ("--onboard-remote", f"127.0.0.1:{link_ports[0]}")
     mock = start_mock("--speed", f"{speed:g}", "--seed", str(seed), "--truth", str(truth),
                       "--target-rate", f"{target_rate_hz:g}", "--target-noise", f"{TARGET_NOISE_M:g}",
                       *mock_args)
+    emulator = None
     try:
-        req = RunRequest(f"udpin:127.0.0.1:{mock.onboard_remote}", cfg,
+        companion_port = mock.onboard_remote
+        if link is not None and link_ports is not None:
+            emulator = _start_link(link, mock.onboard_port, link_ports, seed)
+            companion_port = link_ports[1]
+        req = RunRequest(f"udpin:127.0.0.1:{companion_port}", cfg,
                          FlightOptions(duration_s=duration_s, settle_s=cfg.simulation.settle_s),
                          log_dir, verbose=verbose, log_stem=stem)
         summary, ok = run_flight(req)
     finally:
+        link_report = emulator.stop() if emulator is not None else None
         _, err = mock.stop()
+    if link is not None:
+        summary["link_emulator"] = link_report
     try:
         summary["mock_counters"] = mock.counters(err)
     except AssertionError:
@@ -64,6 +78,25 @@ def run_demo(duration_s: float, speed: float, log_dir: Path, verbose: bool,
     summary["speed"] = speed
     summary["link_budget"] = link_budget_hook(summary.get("tlog"))
     return summary, ok
+
+
+def _link_ports() -> tuple[int, int]:
+    """(where the mock sends: the emulator's autopilot side, where the companion listens)."""
+    from sitl_mock.launch import free_udp_ports
+
+    a, b = free_udp_ports(2)
+    return a, b
+
+
+def _start_link(link: str, autopilot_port: int, ports: tuple[int, int], seed: int) -> Any:
+    """The ``companion link-emulator`` child between the mock and the companion."""
+    from companion.app import RunError
+    from companion.linkemu.launch import EmulatorStartError, start_emulator
+
+    try:
+        return start_emulator(link, autopilot_port, ports[0], ports[1], seed=seed)
+    except EmulatorStartError as exc:
+        raise RunError(str(exc)) from None
 
 
 def link_budget_hook(tlog: str | None) -> Any:
