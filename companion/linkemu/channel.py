@@ -201,8 +201,11 @@ class LinkChannel:
         """Datagrams accepted and not yet delivered or dropped."""
         return sum(len(w) for w in self._waiting) + sum(len(o) for o in self._out)
 
-    def report(self) -> dict[str, object]:
-        return {name: self.counts[d].as_dict() for d, name in enumerate(DIRECTION_NAMES)}
+    def report(self) -> dict[str, dict[str, object]]:
+        """Per direction: the counts, and ``pending`` (accepted, not yet delivered or dropped)."""
+        return {name: {**self.counts[d].as_dict(),
+                       "pending": len(self._waiting[d]) + len(self._out[d])}
+                for d, name in enumerate(DIRECTION_NAMES)}
 
     # ------------------------------------------------------------------ the air
     def _server(self, direction: int) -> int:
