@@ -55,13 +55,7 @@ class MockProcess:
 
     def stop(self, timeout_s: float = 10.0) -> tuple[str, str]:
         """SIGTERM, wait, SIGKILL if needed; return (stdout, stderr)."""
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-        try:
-            out, _ = self.proc.communicate(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            out, _ = self.proc.communicate()
+        out = stop_child(self.proc, timeout_s)
         err = ""
         if self.stderr_file is not None:
             self.stderr_file.seek(0)
@@ -75,6 +69,18 @@ class MockProcess:
             if line.startswith("sitl-mock counters "):
                 return json.loads(line[len("sitl-mock counters "):])
         raise AssertionError("no counters line in stderr:\n" + stderr[-2000:])
+
+
+def stop_child(proc: subprocess.Popen, timeout_s: float = 10.0) -> str:
+    """SIGTERM a child started with ``stdout=PIPE``, wait, SIGKILL if it hangs; its stdout."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+    try:
+        out, _ = proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, _ = proc.communicate()
+    return out or ""
 
 
 def start_mock(*extra: str, timeout_s: float = 20.0, attempts: int = 3) -> MockProcess:

@@ -85,6 +85,13 @@ def emulator_report(relay: Relay, profile: LinkProfile, seed: int,
                            "capacity_bytes_s": profile.link.capacity_bytes_s,
                            "duplex": profile.link.duplex}
     rep.update(channel.core.report())
+    for name in ("uplink", "downlink"):  # what was offered, per second of the emulator's run
+        rep[name]["offered_bytes_s"] = (round(rep[name]["received_bytes"] / duration_s, 1)
+                                        if duration_s > 0 else None)
+    air = [rep["uplink"]["air_s"], rep["downlink"]["air_s"]]
+    # the share of air time used: both directions of one channel (half), or the busier one
+    rep["air_share"] = (round((sum(air) if profile.link.duplex == "half" else max(air))
+                              / duration_s, 4) if duration_s > 0 else None)
     rep["pending"] = channel.core.pending()
     rep["radio_status_sent"] = channel.radio_status_sent
     rep["no_peer"] = relay.no_peer
@@ -104,5 +111,7 @@ def format_report(rep: dict[str, Any]) -> str:
                      f"({c['carried_bytes']} B), dropped {drops}; peak queue "
                      f"{c['peak_queue_bytes']} B, delay mean {delay} / max "
                      f"{c['max_delay_ms']:.1f} ms")
-    lines.append(f"  radio_status sent {rep['radio_status_sent']}, pending {rep['pending']}")
+    share = "-" if rep.get("air_share") is None else f"{100.0 * rep['air_share']:.1f} %"
+    lines.append(f"  air time used {share}; radio_status sent {rep['radio_status_sent']}, "
+                 f"pending {rep['pending']}")
     return "\n".join(lines)

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import subprocess
 import sys
 import tempfile
@@ -39,17 +38,13 @@ class EmulatorProcess:
 
     def stop(self, timeout_s: float = 10.0) -> dict[str, Any] | None:
         """SIGTERM, wait (SIGKILL if it hangs); the emulator's report, or None if it gave none."""
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-        try:
-            out, _ = self.proc.communicate(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            out, _ = self.proc.communicate()
+        from sitl_mock.launch import stop_child
+
+        out = stop_child(self.proc, timeout_s)
         if self.stderr_file is not None:
             self.stderr_file.close()
             self.stderr_file = None
-        for line in reversed((out or "").splitlines()):
+        for line in reversed(out.splitlines()):
             if line.startswith("{"):
                 try:
                     rep: dict[str, Any] = json.loads(line)

@@ -78,6 +78,8 @@ def test_sik57600_queue_and_capacity_shape_a_flood() -> None:
     assert up["air_s"] == pytest.approx(
         (up["carried"] + up["dropped"]["loss"]) * 21 / 5760.0, rel=0.05)
     assert up["air_s"] + down["air_s"] <= rep["duration_s"]  # one air time budget
+    assert rep["air_share"] == pytest.approx((up["air_s"] + down["air_s"]) / rep["duration_s"],
+                                             abs=1e-3)
     assert down["carried"] == 1
     statuses = [m for m in at_companion if m.get_type() == "RADIO_STATUS"]
     assert statuses and rep["radio_status_sent"] >= len(statuses)
@@ -92,3 +94,16 @@ def test_a_bad_profile_is_one_line_and_rc_2() -> None:
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and "no link profile 'nope'" in proc.stderr
+
+
+def test_duration_ends_it_and_prints_readable_counts() -> None:
+    (ap, ap_bind, comp) = free_udp_ports(3)
+    proc = subprocess.run([sys.executable, "-m", "companion", "link-emulator", "--profile",
+                           "delay100", "--autopilot", f"127.0.0.1:{ap}", "--autopilot-bind",
+                           f"127.0.0.1:{ap_bind}", "--companion", f"127.0.0.1:{comp}",
+                           "--duration", "0.5"], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    assert lines[0].startswith("link-emulator ready ")
+    assert lines[1].startswith("link-emulator delay100 (seed 0, ")
+    assert any(line.strip().startswith("uplink   carried 0/0") for line in lines)
