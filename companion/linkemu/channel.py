@@ -51,7 +51,7 @@ class DirectionCounts:
     dropped: dict[str, int] = field(default_factory=lambda: dict.fromkeys(DROP_CAUSES, 0))
     dropped_bytes: int = 0
     peak_queue_bytes: int = 0  # most bytes waiting or on air at once
-    air_s: float = 0.0  # seconds of air time used (lost datagrams included)
+    air_s: float = 0.0  # seconds of air time used by what has been sent (lost ones included)
     delay_sum_s: float = 0.0  # offered -> delivered, summed over carried datagrams
     delay_max_s: float = 0.0
 
@@ -112,7 +112,8 @@ class LinkChannel:
         self.counts = (DirectionCounts(), DirectionCounts())
         self._waiting: tuple[deque[_Pending], deque[_Pending]] = (deque(), deque())
         self._queued_bytes = [0, 0]  # waiting or on air
-        self._on_air: tuple[deque[tuple[float, int]], ...] = (deque(), deque())  # (t_end_s, B)
+        # per direction, (t_end_s, bytes, air_s) of what is on air or waiting to be freed
+        self._on_air: tuple[deque[tuple[float, int, float]], ...] = (deque(), deque())
         self._free_at = [0.0, 0.0]  # when each server is free (half duplex: index 0 only)
         self._last_served = DOWNLINK
         self._bad = [False, False]  # Gilbert-Elliott state per direction
@@ -237,7 +238,9 @@ class LinkChannel:
             self._transmit(*nxt)
         for d, on_air in enumerate(self._on_air):
             while on_air and on_air[0][0] <= t_s:
-                self._queued_bytes[d] -= on_air.popleft()[1]
+                _, size, air_s = on_air.popleft()
+                self._queued_bytes[d] -= size
+                self.counts[d].air_s += air_s  # counted once sent: never more than elapsed
 
     def _transmit(self, start_s: float, d: int) -> None:
         p = self._waiting[d].popleft()
@@ -247,8 +250,7 @@ class LinkChannel:
         end_s = start_s + air_s
         self._free_at[self._server(d)] = end_s
         self._last_served = d
-        self._on_air[d].append((end_s, size))
-        self.counts[d].air_s += air_s
+        self._on_air[d].append((end_s, size, air_s))
         # Gilbert-Elliott: step the chain, then draw this datagram's fate in the new state
         if self._bad[d]:
             self._bad[d] = not p.u_burst_step < prof.burst_p_exit

@@ -77,7 +77,6 @@ async def serve(profile: LinkProfile, args: argparse.Namespace) -> dict[str, Any
              "autopilot_bind": [args.autopilot_bind[0], relay.b_port],
              "autopilot": list(args.autopilot), "companion": list(args.companion)}
     print("link-emulator ready " + json.dumps(ready), flush=True)
-    t0 = relay.now_s()
     try:
         await asyncio.wait_for(stop.wait(), args.duration if args.duration > 0 else None)
     except TimeoutError:
@@ -86,7 +85,7 @@ async def serve(profile: LinkProfile, args: argparse.Namespace) -> dict[str, Any
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.remove_signal_handler(sig)
     relay.flush()  # what is due now still goes out; what is still queued is 'pending'
-    rep = emulator_report(relay, profile, args.seed, relay.now_s() - t0)
+    rep = emulator_report(relay, profile, args.seed, relay.now_s())  # the channel's time base
     relay.close()
     return rep
 

@@ -211,3 +211,16 @@ def test_time_never_runs_backwards() -> None:
     ch.push(UPLINK, bytes(100), 1.0)
     ch.push(UPLINK, bytes(100), 0.5)  # a late caller: taken as now
     assert len(ch.pop_due(1.25)) == 2 and np.isfinite(ch.counts[UPLINK].air_s)
+
+
+def test_air_time_counted_never_exceeds_the_time_elapsed() -> None:
+    """A saturated half-duplex link: the air time reported at any moment is what was sent by
+    then (a datagram half on air is not counted whole), so the share never passes 100 %."""
+    ch = _channel(capacity=1000.0, duplex="half")
+    for _ in range(3):
+        ch.push(UPLINK, bytes(100), 0.0)
+        ch.push(DOWNLINK, bytes(100), 0.0)
+    for t in (0.05, 0.15, 0.35, 0.65):
+        ch.pop_due(t)
+        assert ch.counts[UPLINK].air_s + ch.counts[DOWNLINK].air_s <= t + 1e-12
+    assert ch.counts[UPLINK].air_s + ch.counts[DOWNLINK].air_s == pytest.approx(0.6)
