@@ -54,6 +54,8 @@ class DirectionCounts:
     air_s: float = 0.0  # seconds of air time used by what has been sent (lost ones included)
     delay_sum_s: float = 0.0  # offered -> delivered, summed over carried datagrams
     delay_max_s: float = 0.0
+    late_sum_s: float = 0.0  # how much later than due the caller popped them (the host's part)
+    late_max_s: float = 0.0
 
     def as_dict(self) -> dict[str, object]:
         mean_ms = 1000.0 * self.delay_sum_s / self.carried if self.carried else None
@@ -63,7 +65,10 @@ class DirectionCounts:
                 "dropped_bytes": self.dropped_bytes, "peak_queue_bytes": self.peak_queue_bytes,
                 "air_s": round(self.air_s, 6),
                 "mean_delay_ms": None if mean_ms is None else round(mean_ms, 3),
-                "max_delay_ms": round(1000.0 * self.delay_max_s, 3)}
+                "max_delay_ms": round(1000.0 * self.delay_max_s, 3),
+                "mean_late_ms": (round(1000.0 * self.late_sum_s / self.carried, 3)
+                                 if self.carried else None),
+                "max_late_ms": round(1000.0 * self.late_max_s, 3)}
 
 
 @dataclass(frozen=True, slots=True)
@@ -165,6 +170,8 @@ class LinkChannel:
                 c.carried_bytes += len(data)
                 c.delay_sum_s += t_due - t_in
                 c.delay_max_s = max(c.delay_max_s, t_due - t_in)
+                c.late_sum_s += t_s - t_due
+                c.late_max_s = max(c.late_max_s, t_s - t_due)
                 due.append((t_due, seq, d, data))
         due.sort()
         return [(d, data) for _, _, d, data in due]

@@ -110,7 +110,8 @@ def format_report(rep: dict[str, Any]) -> str:
         lines.append(f"  {name:8s} carried {c['carried']}/{c['received']} datagrams "
                      f"({c['carried_bytes']} B), dropped {drops}; peak queue "
                      f"{c['peak_queue_bytes']} B, delay mean {delay} / max "
-                     f"{c['max_delay_ms']:.1f} ms")
+                     f"{c['max_delay_ms']:.1f} ms (sent late by the host: mean "
+                     f"{c['mean_late_ms'] or 0.0:.1f} / max {c['max_late_ms']:.1f} ms)")
     share = "-" if rep.get("air_share") is None else f"{100.0 * rep['air_share']:.1f} %"
     lines.append(f"  air time used {share}; radio_status sent {rep['radio_status_sent']}, "
                  f"pending {rep['pending']}")
