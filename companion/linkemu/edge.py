@@ -19,6 +19,7 @@ the companion directly (no air time, no loss), encoded here (pymavlink's codec, 
 
 from __future__ import annotations
 
+import socket
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -71,9 +72,18 @@ async def open_emulator(profile: LinkProfile, seed: int, autopilot: Address, *,
     ``companion`` None: the companion side learns its peer from the first datagram only."""
     if listen[0] != autopilot_bind[0]:
         raise ValueError("--listen and --autopilot-bind must be on the same address")
+    autopilot = _resolve(autopilot)  # once: a name would be looked up on every datagram
+    companion = _resolve(companion) if companion is not None else None
     channel = RadioChannel(LinkChannel(profile, seeded_rngs(seed)))
     return await open_relay(channel, companion, autopilot, learn=(True, False),
                             bind=listen[0], a_port=listen[1], b_port=autopilot_bind[1])
+
+
+def _resolve(addr: Address) -> Address:
+    try:
+        return socket.gethostbyname(addr[0]), addr[1]
+    except OSError:
+        raise ValueError(f"cannot resolve host {addr[0]!r}") from None
 
 
 def emulator_report(relay: Relay, profile: LinkProfile, seed: int,

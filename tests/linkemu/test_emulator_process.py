@@ -107,3 +107,12 @@ def test_duration_ends_it_and_prints_readable_counts() -> None:
     assert lines[0].startswith("link-emulator ready ")
     assert lines[1].startswith("link-emulator delay100 (seed 0, ")
     assert any(line.strip().startswith("uplink   carried 0/0") for line in lines)
+
+
+def test_an_unresolvable_autopilot_host_is_one_line_and_rc_2() -> None:
+    proc = subprocess.run([sys.executable, "-m", "companion", "link-emulator", "--profile",
+                           "wifi", "--autopilot", "nosuchhost.invalid:14580", "--autopilot-bind",
+                           "127.0.0.1:0", "--duration", "0.1"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert "cannot resolve host 'nosuchhost.invalid'" in proc.stderr
