@@ -171,7 +171,11 @@ def init_state(p: ControllerParams, m: Measurement, t_s: float,
     vd = m.v_ref_ned_m_s if m.v_ref_ned_m_s is not None else tuple(x * inv_eps for x in p.pi2_0_m)
     alpha = tuple(-p.k1[i] * e_p[i] + vd[i] for i in range(3))
     e_v = tuple(vel[i] - alpha[i] for i in range(3))
-    eta = tuple(d_hat0_n[i] - p.k_eta[i] * e_v[i] for i in range(3))
+    # with a predictor the observer runs on the measured velocity (Measurement.v_do_ned_m_s): its
+    # first step adds K_eta (v_do - alpha), so it starts from that (else D_hat(0) would carry
+    # K_eta times the prediction's velocity change: 8.7 N at a 200 ms lift-off, measured)
+    v_obs = m.v_do_ned_m_s if m.v_do_ned_m_s is not None else vel
+    eta = tuple(d_hat0_n[i] - p.k_eta[i] * (v_obs[i] - alpha[i]) for i in range(3))
     ge3 = (0.0, 0.0, p.g_m_s2)
     # f_bar_d (33) with alpha_dot = 0, Theta_hat = 0 and D_hat = d_hat0_n
     f_d = tuple(-p.k2[i] * e_v[i] - e_p[i] - p.m_o_kg * ge3[i] - d_hat0_n[i] for i in range(3))

@@ -116,6 +116,7 @@ class FlyingMixin:
             # the reference starts at the vehicle, with its velocity: no e_v step at hand-over
             self._app = start_approach(t, p, e.v_ned_m_s)
             self._d_hat0 = (0.0, 0.0, sp.hover_n - self.cp.m_o_kg * self.cp.g_m_s2)
+            self._force_hat = self._d_hat0  # the predictor's first prediction uses it too
             self._ctl = None
             out.append(NoteAction("phase", f"lift-off at {sp.thrust_n(t):.1f} N; climbing"))
             return True
