@@ -10,16 +10,57 @@ so); a NaN in a *used* parameter is DENIED.  Anything the mock does not implemen
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from collections.abc import Sequence
+from typing import Any, Protocol
 
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl_mock import params, telemetry
+from sitl_mock.codec import Counters
+from sitl_mock.config import MockConfig
 from sitl_mock.modes import MANUAL_MAINS, Mode, mode_from_command
-from sitl_mock.offboard import accept_attitude_target, accept_position_target
+from sitl_mock.offboard import OffboardInput, accept_attitude_target, accept_position_target
+from sitl_mock.vehicle import VehicleState
 
-if TYPE_CHECKING:
-    from sitl_mock.autopilot import Autopilot
+
+class LinkState(Protocol):
+    """What a command needs of one link: its bad-frame counters and its stream scheduler."""
+
+    @property
+    def counters(self) -> Counters: ...
+
+    scheduler: telemetry.Scheduler
+
+
+class Autopilot(Protocol):
+    """The part of :class:`sitl_mock.autopilot.Autopilot` the message handlers use.
+
+    A structural type, so that this module needs nothing from ``sitl_mock.autopilot`` (which
+    imports this one): the dependency runs one way, autopilot -> commands.
+    """
+
+    cfg: MockConfig
+    t_s: float
+    armed: bool
+    mode: Mode
+    vehicle: VehicleState
+    offboard: OffboardInput
+    params: dict[str, float]
+    clock_requests: list[float]
+    ignored_other_target: int
+
+    @property
+    def links(self) -> Sequence[LinkState]: ...
+
+    def send(self, link: int | None, msg: Any) -> None: ...
+
+    def set_mode(self, mode: Mode, why: str) -> None: ...
+
+    def set_armed(self, armed: bool, why: str) -> None: ...
+
+    def offboard_alive(self) -> bool: ...
+
+    def stream_msg(self, name: str) -> Any: ...
 
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 TEMPORARILY_REJECTED = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
