@@ -103,23 +103,30 @@ def _add_demo(sub: Any) -> None:
 
 
 def _add_tradeoff(sub: Any) -> None:
+    from companion.tradeoff import grid_help
+
     p = sub.add_parser(
         "tradeoff",
         help="sweep trigger parameters and report conditions: RMSE vs setpoints per second",
-        description="Sweep trigger parameters (y, theta, keep-alive, thrust term) and reference "
-        "conditions over seeds, in parallel (local processes or a Dask scheduler); write a CSV "
-        "table and the trade-off plot with periodic-streaming baselines.",
+        description="Sweep trigger parameters (y, theta, keep-alive, thrust term), gains and\n"
+        "reference conditions over seeds, in parallel (local processes or a Dask scheduler);\n"
+        "print a table of the grid points, write CSV tables and the trade-off plot with\n"
+        "periodic-streaming baselines.",
+        epilog=grid_help(), formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--config", required=True)
     p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2",
-                   help="a grid axis (repeatable); keys: y, theta_scale, max_silence_s, "
-                   "thrust_deviation_n, ref_rate, ref_noise, conditioning")
-    p.add_argument("--seeds", type=int, default=3)
+                   help="a grid axis (repeatable); the keys are listed below")
+    p.add_argument("--seeds", type=int, default=3, help="runs per grid point (default 3)")
     p.add_argument("--ref-rate", type=float, default=20.0, help="report rate, Hz (0: ideal)")
     p.add_argument("--ref-noise", type=float, default=0.005, help="report noise std, m")
     p.add_argument("--workers", type=int, help="local processes (default: one per core)")
-    p.add_argument("--dask", metavar="ADDRESS", help="submit to this Dask scheduler instead")
-    p.add_argument("--out", type=Path, default=Path("out/tradeoff"))
+    p.add_argument("--dask", metavar="ADDRESS",
+                   help="submit to this Dask scheduler instead (e.g. tcp://127.0.0.1:8786)")
+    p.add_argument("--dask-timeout", type=float, default=10.0, metavar="S",
+                   help="seconds to wait for the Dask scheduler (default 10)")
+    p.add_argument("--out", type=Path, default=Path("out/tradeoff"),
+                   help="folder for the CSV tables and tradeoff.png (default out/tradeoff)")
     p.add_argument("--json", action="store_true", help="print the aggregated points as JSON")
 
 
@@ -131,10 +138,17 @@ def cmd_tradeoff(args: argparse.Namespace) -> int:
         raise ConfigError(f"--seeds must be >= 1, got {args.seeds}")
     grid = to.parse_grid(args.grid) if args.grid else dict(to.DEFAULT_GRID)
     specs = to.build_specs(args.config, grid, args.seeds, args.ref_rate, args.ref_noise)
-    if args.dask:
-        rows = to.sweep_dask(specs, args.dask)
-    else:
-        rows = to.sweep(specs, workers=args.workers)
+    to.check_specs(specs)  # a grid value the config refuses is refused before any worker starts
+    try:
+        if args.dask is not None:
+            if not args.dask_timeout > 0:
+                raise ConfigError(f"--dask-timeout must be > 0, got {args.dask_timeout}")
+            rows = to.sweep_dask(specs, args.dask, timeout_s=args.dask_timeout)
+        else:
+            rows = to.sweep(specs, workers=args.workers)
+    except to.SweepError as exc:
+        print(f"companion tradeoff: error: {exc}", file=sys.stderr)
+        return 1
     points = to.aggregate(rows)
     cfg = load_config(args.config)
     paper = {"y": f"{cfg.trigger.y:g}"} if "y" in grid else {}
@@ -144,8 +158,11 @@ def cmd_tradeoff(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps({"points": points, "files": [str(f) for f in files]}))
     else:
+        print(title)
+        print(to.format_table(points))
+        print("lost: runs that lost the target (" + to.LOST_RULE + "), left out of the means")
         for f in files:
-            print(f)
+            print(f"wrote {f}")
     return 0
 
 
