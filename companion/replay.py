@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from companion.frames import rotation_from_q_wxyz
 from companion.linkbudget import setpoint_indices
 from companion.replay_verify import (
     FlightInputs,
@@ -67,6 +68,7 @@ SIGNAL_KEYS: dict[str, tuple[str, ...]] = {
     "omega": ("omega_frd_rad_s", "Omega", "omega"),
     "theta_norm": ("theta_norm", "Theta_norm", "theta_hat_norm"),
     "d_hat": ("d_hat_n", "D_hat", "d_hat"),
+    "varpi_theta": ("varpi_theta_n",),  # the fuzzy term Theta_hat^T varpi (23), N
 }
 FIGURE_NEEDS: dict[str, tuple[str, ...]] = {  # figure file of companion.plots -> signals it needs
     "fig_path_3d.png": ("p", "p_d"),
@@ -116,9 +118,11 @@ def _column(steps: Sequence[dict[str, Any]], name: str, width: int) -> np.ndarra
     return out[:, 0] if width == 1 else out
 
 
-def _truth_force_n(truth: Path, t_s: np.ndarray) -> tuple[np.ndarray | None, str]:
-    """True disturbance force m*d (N), shape (n, 3), at the step times; or None and why."""
-    t_list, d_list = [], []
+def _truth_force_n(truth: Path, t_s: np.ndarray) -> tuple[dict[str, np.ndarray] | None, str]:
+    """The mock's truth at the step times: ``d`` (n, 3) m/s^2, ``f`` = -T r3 (n, 3) N, the
+    thrust force (2) (NaN where a state lacks attitude or thrust), and ``m`` (n,) kg; or None
+    and why."""
+    t_list, d_list, f_list, m_list = [], [], [], []
     try:
         with truth.open(encoding="utf-8") as fh:
             for line in fh:
@@ -130,24 +134,78 @@ def _truth_force_n(truth: Path, t_s: np.ndarray) -> tuple[np.ndarray | None, str
                     continue
                 tb = rec.get("time_boot_ms")
                 t_list.append(tb / 1e3 if tb is not None else rec["t_s"])
-                d_list.append(np.asarray(rec["d_ned_m_s2"], dtype=float) * float(rec["mass_kg"]))
+                d_list.append(np.asarray(rec["d_ned_m_s2"], dtype=float))
+                if rec.get("q_wxyz") is not None and rec.get("thrust_n") is not None:
+                    r = rotation_from_q_wxyz(tuple(float(c) for c in rec["q_wxyz"]))  # type: ignore[arg-type]
+                    f_list.append(-float(rec["thrust_n"]) * np.asarray((r[2], r[5], r[8])))  # -T R e3
+                else:
+                    f_list.append(np.full(3, np.nan))
+                m_list.append(float(rec["mass_kg"]))
     except (OSError, KeyError, TypeError, ValueError) as exc:
         return None, f"truth file {truth.name} unreadable ({exc})"
     if len(t_list) < 2:
         return None, f"truth file {truth.name} has no disturbance states"
-    tt, dd = np.asarray(t_list), np.vstack(d_list)
+    tt = np.asarray(t_list)
     if t_s.size == 0 or t_s.max() < tt[0] or t_s.min() > tt[-1]:
         return None, f"truth file {truth.name} does not overlap the steps' time"
-    return np.column_stack([np.interp(t_s, tt, dd[:, i]) for i in range(3)]), ""
+
+    def at(a: np.ndarray) -> np.ndarray:
+        if a.ndim == 1:
+            return np.interp(t_s, tt, a)
+        return np.column_stack([np.interp(t_s, tt, a[:, i]) for i in range(a.shape[1])])
+
+    return {"d": at(np.vstack(d_list)), "f": at(np.vstack(f_list)), "m": at(np.asarray(m_list))}, ""
+
+
+def _nominal_mass_kg(side: Sidecar | None) -> float | None:
+    """m_o the flight's controller used, from the sidecar's ``flight_start`` record."""
+    for rec in side.others if side is not None else ():
+        if rec.get("kind") == "flight_start":
+            try:
+                m_o = float(rec["config"]["vehicle"]["nominal_mass_kg"])  # type: ignore[index]
+            except (KeyError, TypeError, ValueError):
+                return None
+            return m_o if m_o > 0 else None
+    return None
+
+
+def replay_disturbance(truth: dict[str, np.ndarray], m_o_kg: float | None,
+                       varpi_theta_n: np.ndarray | None
+                       ) -> tuple[np.ndarray, np.ndarray | None, str, str]:
+    """(what D_hat is drawn against, m d alone or None, its legend label, the summary's note).
+
+    Like with like: D_hat estimates m_o d + (m_o/m - 1) f - Theta_hat^T varpi (see
+    :data:`companion.plots.D_ESTIMATED_LABEL`), not m d alone; NaN at steps that lack the fuzzy
+    term (spool-up), and without it in any step record, the lumped term it shares with D_hat;
+    without m_o (or thrust and attitude in the truth), only m d.
+    """
+    from companion.plots import (
+        D_ESTIMATED_LABEL,
+        D_EXTERNAL_LABEL,
+        D_LUMPED_LABEL,
+        compound_disturbance_n,
+    )
+
+    external = truth["d"] * truth["m"][:, None]
+    if m_o_kg is None or np.isnan(truth["f"]).any():
+        why = "no m_o in the sidecar" if m_o_kg is None else "no thrust or attitude in the truth"
+        return external, None, D_EXTERNAL_LABEL, f"true D = m d only ({why})"
+    d = compound_disturbance_n(truth["d"], truth["f"], truth["m"], m_o_kg, varpi_theta_n)
+    if varpi_theta_n is None:
+        return d, external, D_LUMPED_LABEL, (f"true m_o d + (m_o/m - 1) f, m_o = {m_o_kg:g} kg; "
+                                             "the fuzzy term was not recorded")
+    return d, external, D_ESTIMATED_LABEL, f"true D = m_o d + (m_o/m - 1) f - fuzzy term, m_o = {m_o_kg:g} kg"
 
 
 @dataclass(frozen=True, slots=True)
 class ReplayFigures:
-    """What ``--out`` wrote: figure paths, the summary page, and what was skipped and why."""
+    """What ``--out`` wrote: figure paths, the summary page, what was skipped and why, and the
+    time series the figures were drawn from (None without step records)."""
 
     figures: tuple[Path, ...]
     summary: Path
     skipped: tuple[str, ...]
+    series: Any = None  # companion.plots.Series
 
 
 def _time_axes(steps: Sequence[dict[str, Any]], tx_unix_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -204,11 +262,16 @@ def write_replay(tlog: Path, out: Path, truth: Path | None = None,
     cols = {name: _column(steps, name, w) for name, w in widths.items()} if steps else {}
     if cols and cols["e_p"] is None and cols["p"] is not None and cols["p_d"] is not None:
         cols["e_p"] = cols["p"] - cols["p_d"]
-    d_true = None
+    d_true = d_ext = None
+    d_label = ""
     truth_note = "no truth file: true D not drawn"
     if truth is not None and steps:
-        d_true, why = _truth_force_n(truth, t_s)
-        truth_note = why or f"true D = m*d from {truth.name}"
+        tr, why = _truth_force_n(truth, t_s)
+        truth_note = why
+        if tr is not None:
+            d_true, d_ext, d_label, note = replay_disturbance(tr, _nominal_mass_kg(side),
+                                                              cols.get("varpi_theta"))
+            truth_note = f"{note}, from {truth.name}"
     present = {k for k, v in cols.items() if v is not None}
     if tx_t_s.size > 1:
         present.add("tx")
@@ -216,12 +279,14 @@ def write_replay(tlog: Path, out: Path, truth: Path | None = None,
         present.add("d_hat")  # the disturbance figure has something to show
     out.mkdir(parents=True, exist_ok=True)
     paths: list[Path] = []
+    series = None
     if steps:
         n = len(steps)
         f = {name: _filled(cols[name], n, w) for name, w in widths.items()}
         series = Series(t_s=t_s, p_ned_m=f["p"], p_d_ned_m=f["p_d"], e_p_m=f["e_p"],
                         thrust_n=f["thrust"], omega_frd_rad_s=f["omega"], theta_norm=f["theta_norm"],
-                        d_hat_n=f["d_hat"], d_true_n=d_true, tx_t_s=tx_t_s)
+                        d_hat_n=f["d_hat"], d_true_n=d_true, tx_t_s=tx_t_s,
+                        d_true_label=d_label or "true D", d_external_n=d_ext)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # all-NaN axes of absent signals
             written = write_figures(series, out, tlog.stem)
@@ -241,7 +306,7 @@ def write_replay(tlog: Path, out: Path, truth: Path | None = None,
     summary = out / "summary.md"
     summary.write_text(_summary_md(tlog, rep, cols, t_s, paths, skipped, truth_note if d_true is not None else ""),
                        encoding="utf-8")
-    return ReplayFigures(tuple(paths), summary, tuple(skipped))
+    return ReplayFigures(tuple(paths), summary, tuple(skipped), series)
 
 
 def _summary_md(tlog: Path, rep: dict[str, Any], cols: dict[str, Any], t_s: np.ndarray,

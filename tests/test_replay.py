@@ -108,7 +108,9 @@ def test_figures_from_a_full_sidecar_and_truth(tmp_path: Path) -> None:
     md = (out / "summary.md").read_text()
     for name in ALL_FIGURES:
         assert f"]({name})" in md
-    assert "true D = m*d from mock-truth.jsonl" in md and "Skipped" not in md
+    # this synthetic flight has no flight_start record (m_o) nor attitude in its truth
+    assert "true D = m d only (no m_o in the sidecar), from mock-truth.jsonl" in md
+    assert "Skipped" not in md
 
 
 def test_missing_signals_skip_their_figures_and_say_so(tmp_path: Path) -> None:
@@ -265,7 +267,7 @@ def test_demo_recording_gives_the_whole_figure_set(tmp_path: Path) -> None:
     out = tmp_path / "out"
     assert _cli(["replay", str(tlog.parent), "--out", str(out)]) == 0
     assert {p.name for p in out.glob("*.png")} == ALL_FIGURES
-    assert "true D = m*d from" in (out / "summary.md").read_text()
+    assert "true D = m_o d + (m_o/m - 1) f - fuzzy term, m_o = " in (out / "summary.md").read_text()
 
 
 @pytest.mark.integration

@@ -87,6 +87,7 @@ class FlyingMixin:
             "omega_frd_rad_s": o.omega_frd_rad_s, "omega_hat_rad_s": o.omega_hat_rad_s,
             "p_pred_ned_m": m.p_ned_m if self.pp is not None else None,
             "theta_norm": theta_norm(self._ctl.theta), "d_hat_n": o.d_hat_n,
+            "varpi_theta_n": o.varpi_theta_n,
             "trigger_value": o.trigger_value, "cause": cause,
             "p_target_ned_m": target.p_ned_m if target is not None else None,
             "v_target_ned_m_s": target.v_ned_m_s if target is not None else None,
