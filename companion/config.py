@@ -103,7 +103,7 @@ class FuzzyConfig:
     width_sq: float = _spec(positive=True)  # xi^2: membership exp(-(z - c)^2 / xi^2)
     gamma: float = _spec(positive=True)  # Gamma = gamma * I
     sigma: float = _spec(positive=True)  # sigma of (34)
-    law: str = _spec(choices=("printed", "lyapunov"))  # sign of the e_v term, PAPER-NOTES 6
+    law: str = _spec(choices=("printed", "lyapunov"))  # sign of the e_v term, docs/interpretations.md 6
 
 
 @dataclass(frozen=True, slots=True)

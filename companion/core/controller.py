@@ -8,8 +8,8 @@ Per step, in this order (equation numbers of the paper):
 3. e_p (14), virtual control alpha_bar (19), DSC filter (17) -> alpha, alpha_dot;
 4. e_v (15), fuzzy basis varpi(Z) (12), D_hat (28), intermediate force f_bar_d (33);
 5. DSC filter (31) -> f_d, f_d_dot; T_d = |f_d|, r3d = -f_d / T_d (6),
-   r3d_dot = -(I - r3d r3d^T) f_d_dot / T_d (PAPER-NOTES 3);
-6. thrust T = T_d r3^T r3d, from (5) (PAPER-NOTES 2);
+   r3d_dot = -(I - r3d r3d^T) f_d_dot / T_d (docs/interpretations.md 3);
+6. thrust T = T_d r3^T r3d, from (5) (docs/interpretations.md 2);
 7. body rates Omega_hat (37), with a proportional yaw law as its free third component;
 8. trigger rule (36) and the keep-alive: transmit or hold (zero-order hold of Omega and,
    by default, of T: both travel in one MAVLink message).
@@ -155,7 +155,7 @@ def _clamp(x: float, lim: float) -> float:
 
 def init_state(p: ControllerParams, m: Measurement, t_s: float,
                d_hat0_n: Vec3 = (0.0, 0.0, 0.0)) -> ControllerState:
-    """Initial memory (PAPER-NOTES 7): alpha(0) = alpha_bar(0), f_d(0) = f_bar_d(0),
+    """Initial memory (docs/interpretations.md 7): alpha(0) = alpha_bar(0), f_d(0) = f_bar_d(0),
     eta_hat(0) = D_hat(0) - K_eta e_v(0) so that D_hat(0) = ``d_hat0_n`` (default 0: the
     paper's start; a take-off hands over the force found holding the vehicle), Theta_hat(0) = 0."""
     obs = ObserverState(p.pi1_0_m, p.pi2_0_m)

@@ -1,7 +1,7 @@
 """Fuzzy logic system (10)-(13) and adaptive law (34).
 
 Rule k (k = 1..l) uses the Gaussian set (11) with centre ``c_k`` and width ``xi`` on *every*
-input of Z = [e_p, e_v, g e3] in R^9 (PAPER-NOTES 5), so its firing strength is
+input of Z = [e_p, e_v, g e3] in R^9 (docs/interpretations.md 5), so its firing strength is
 
     prod_i exp(-(z_i - c_k)^2 / xi^2) = exp(-(S2 - 2 c_k S1 + n c_k^2) / xi^2),
 

@@ -6,7 +6,7 @@
 
 with b = Omega_held - Omega_hat.  theta = 0 leaves b^T b y >= 1, the fixed threshold
 ||b|| >= 1 / sqrt(y) (Remark 6).  The rule is continuous-time; here it is checked once per
-control step (PAPER-NOTES 10), so the shortest interval is one step.
+control step (docs/interpretations.md 10), so the shortest interval is one step.
 
 Around it, for a real autopilot:
 * ``keepalive``: PX4 leaves OFFBOARD when no setpoint arrived for COM_OF_LOSS_T (1 s), so a
