@@ -13,7 +13,7 @@ Layout, so that nothing is written over anything else:
 * the legend sits below the axes, outside the data.
 
 Grid points whose every run lost the target are drawn as red crosses where those runs
-landed, labelled "(lost)".
+landed, labelled "(lost)"; a point some of whose runs were lost says how many, "(1/3 lost)".
 """
 
 from __future__ import annotations
@@ -71,6 +71,12 @@ def _finite(*vals: Any) -> bool:
     return all(isinstance(v, (int, float)) and math.isfinite(v) and v > 0 for v in vals)
 
 
+def _lost_note(p: dict[str, Any]) -> str:
+    """" (1/3 lost)" when some of the point's runs lost the target (left out of its mean)."""
+    k = int(p.get("diverged_runs") or 0)
+    return f" ({k}/{p['runs']} lost)" if k else ""
+
+
 def series_layout(points: list[dict[str, Any]], grid_keys: Sequence[str]
                   ) -> tuple[str | None, list[str]]:
     """(the key that labels event points, the keys that split them into series).
@@ -117,8 +123,8 @@ def tradeoff_figure(points: list[dict[str, Any]], paper: dict[str, str], title: 
             xs += px
             ys += py
             if main:
-                labels += [Label(_fmt_key(main, p.get(main)), p["setpoints_per_s"], p["rmse_ep_m"],
-                                 color) for p in ok]
+                labels += [Label(_fmt_key(main, p.get(main)) + _lost_note(p), p["setpoints_per_s"],
+                                 p["rmse_ep_m"], color) for p in ok]
     marked = [p for p in ev if paper and all(p.get(k) == v for k, v in paper.items())
               and _finite(p["setpoints_per_s"], p["rmse_ep_m"])]
     obstacles = [(p["setpoints_per_s"], p["rmse_ep_m"], PAPER_HALF_PX) for p in marked]
@@ -136,8 +142,8 @@ def tradeoff_figure(points: list[dict[str, Any]], paper: dict[str, str], title: 
         for p in per_ok:
             xs.append(p["setpoints_per_s"])
             ys.append(p["rmse_ep_m"])
-            labels.append(Label(p["label"].replace("periodic_", "") + " Hz", p["setpoints_per_s"],
-                                p["rmse_ep_m"], "k"))
+            labels.append(Label(p["label"].replace("periodic_", "") + " Hz" + _lost_note(p),
+                                p["setpoints_per_s"], p["rmse_ep_m"], "k"))
     lost = [p for p in points if not _finite(p["setpoints_per_s"], p["rmse_ep_m"])
             and _finite(p.get("setpoints_per_s_all_runs"), p.get("rmse_all_runs_m"))]
     if lost:

@@ -71,6 +71,7 @@ def test_labels_are_short_and_none_is_left_out(figure):
     assert {lab.text for lab in labels if lab.color != "k" and lab.color != "red"} == {
         f"y={y}" for y, *_ in EVENT}
     assert {lab.text for lab in labels if lab.color == "red"} == {"10 Hz (lost)", "20 Hz (lost)"}
+    assert {lab.text for lab in labels if lab.color == "k"} == {"15 Hz", "50 Hz", "250 Hz"}
     assert all(lab.placed or lab.shared for lab in labels)
     # every y value is written at least once
     assert {lab.text for lab in labels if lab.placed} >= {f"y={y}" for y, *_ in EVENT}
@@ -105,3 +106,14 @@ def test_the_old_fixed_offset_labels_did_overlap_on_these_points(figure):
                        fontsize=6) for y, dt, rm, sp in EVENT]
     boxes = [a.get_window_extent(r) for a in old]
     assert any(a.overlaps(b) for a, b in itertools.combinations(boxes, 2))
+
+
+def test_a_point_with_some_runs_lost_says_how_many():
+    import matplotlib.pyplot as plt
+
+    pts = _points()
+    per15 = next(p for p in pts if p["label"] == "periodic_15")
+    per15.update(runs=3, diverged_runs=1)
+    fig, _, labels = tradeoff_figure(pts, {}, "test", tuple(GRID_KEYS))
+    assert "15 Hz (1/3 lost)" in {lab.text for lab in labels}
+    plt.close(fig)
