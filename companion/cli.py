@@ -156,7 +156,8 @@ def cmd_tradeoff(args: argparse.Namespace) -> int:
              f"{args.ref_noise * 1000:g} mm, {args.seeds} seeds")
     files = to.write_outputs(rows, points, args.out, paper, title)
     if args.json:
-        print(json.dumps({"points": points, "files": [str(f) for f in files]}))
+        print(json.dumps({"points": to.json_safe(points), "files": [str(f) for f in files]},
+                         allow_nan=False))
     else:
         print(title)
         print(to.format_table(points))

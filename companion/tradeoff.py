@@ -308,6 +308,12 @@ def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
+def json_safe(points: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The points with NaN (a point whose every run was lost) as None: strict JSON has no NaN."""
+    return [{k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in p.items()}
+            for p in points]
+
+
 def _num(v: Any) -> float:
     try:
         return float(v)

@@ -14,6 +14,7 @@ from companion.tradeoff import (
     aggregate,
     build_specs,
     format_table,
+    json_safe,
     lost_target,
     parse_grid,
     reference_spread_m,
@@ -181,3 +182,13 @@ def test_gain_scales_multiply_the_configs_position_gains():
     assert cfg.gains.k1_1_s == tuple(0.5 * k for k in base.gains.k1_1_s)
     assert cfg.gains.k2_kg_s == tuple(2.0 * k for k in base.gains.k2_kg_s)
     assert cfg.gains.k_r == base.gains.k_r and cfg.trigger == base.trigger
+
+
+def test_points_as_json_have_no_nan():
+    import json
+
+    pts = [{"label": "periodic_10", "runs": 3, "diverged_runs": 3, "rmse_ep_m": math.nan,
+            "setpoints_per_s": math.nan, "rmse_all_runs_m": 1.9}]
+    text = json.dumps(json_safe(pts), allow_nan=False)
+    assert json.loads(text) == [{"label": "periodic_10", "runs": 3, "diverged_runs": 3,
+                                 "rmse_ep_m": None, "setpoints_per_s": None, "rmse_all_runs_m": 1.9}]
