@@ -50,7 +50,8 @@ from companion.flight import (
     is_flight_input,
     start_record,
 )
-from companion.io.udp import UdpLink, UdpOpenError, open_udp, parse_udp_url
+from companion.io.links import Link, LinkOpenError, open_link, parse_link_url
+from companion.io.stream import StreamLink
 from companion.link import events as ev
 from companion.link.codec import signing_timestamp_10us
 from companion.link.session import OffboardSession, SessionConfig
@@ -96,7 +97,7 @@ def wall_signing_clock() -> int:
 
 
 async def fly(
-    link: UdpLink,
+    link: Link,
     session: OffboardSession,
     core: FlightCore,
     recorder: FlightRecorder,
@@ -104,7 +105,7 @@ async def fly(
     *,
     connect_timeout_s: float,
     state_timeout_s: float = 10.0,
-    reference_link: UdpLink | None = None,
+    reference_link: Link | None = None,
     say: Callable[[str], None] = lambda text: None,
     hard_timeout_s: float | None = None,
     signing_clock: Callable[[], int] | None = None,
@@ -272,7 +273,7 @@ def _stale_samples(events: list[Any], max_age_ms: int = STALE_MS) -> set[int]:
             and event.time_boot_ms < newest[type(event)] - max_age_ms}
 
 
-async def _watch_for_reboot(link: UdpLink, session: OffboardSession, stats: RunStats,
+async def _watch_for_reboot(link: Link, session: OffboardSession, stats: RunStats,
                             say: Callable[[str], None], watch_s: float = REBOOT_WATCH_S) -> None:
     """After an unplanned end, listen (only) for ``watch_s``: was it a restarted autopilot?
 
@@ -297,7 +298,7 @@ async def _watch_for_reboot(link: UdpLink, session: OffboardSession, stats: RunS
     session.datagrams_to_send()  # drop: after the end nothing more is transmitted
 
 
-async def _pump(link: UdpLink, pending: deque[Any]) -> None:
+async def _pump(link: Link, pending: deque[Any]) -> None:
     """Move datagrams of a secondary link into ``pending`` (drained by the flight loop)."""
     while True:
         try:
@@ -364,19 +365,19 @@ def session_config(cfg: Config) -> SessionConfig:
 
 
 async def _run_async(req: RunRequest) -> tuple[dict[str, Any], bool]:
-    for url in (req.target_url, req.reference_url):
-        if url is not None:
-            parse_udp_url(url)  # ValueError: one line
+    target = parse_link_url(req.target_url, "autopilot", "--target")  # ValueError: one line
+    ref_url = (parse_link_url(req.reference_url, "reference", "--reference-link")
+               if req.reference_url is not None else None)
     try:
-        link = await open_udp(req.target_url)
-    except UdpOpenError as exc:
+        link = await open_link(target)
+    except LinkOpenError as exc:
         raise RunError(str(exc)) from None
     ref_link = None
     try:
-        if req.reference_url is not None:
+        if ref_url is not None:
             try:
-                ref_link = await open_udp(req.reference_url)
-            except UdpOpenError as exc:
+                ref_link = await open_link(ref_url)
+            except LinkOpenError as exc:
                 raise RunError(f"reference link: {exc}") from None
         try:
             recorder = open_recorder_in(req.log_dir, req.log_stem)
@@ -419,9 +420,19 @@ async def _run_async(req: RunRequest) -> tuple[dict[str, Any], bool]:
     summary["signing"] = req.signing_key is not None
     summary["rx_datagrams"] = link.rx_datagrams  # every datagram read from the autopilot link
     summary["rx_dropped"] = link.rx_dropped  # dropped by the endpoint's full queue (oldest first)
+    summary["link"] = str(link.url)
+    summary.update(link_stream_counters(link))
     summary["require_signed_telemetry"] = req.require_signed_telemetry
     ok = core.finished is not None and core.finished.ok
     return summary, ok
+
+
+def link_stream_counters(link: Link) -> dict[str, int]:
+    """For a byte stream (TCP, serial): bytes read, bytes between frames, frames dropped at send."""
+    if not isinstance(link, StreamLink):
+        return {}
+    return {"rx_bytes": link.rx_bytes, "stream_garbage_bytes": link.framer.garbage_bytes,
+            "stream_garbage_runs": link.framer.garbage_runs, "tx_dropped": link.tx_dropped}
 
 
 def _signing_hint(session: OffboardSession, req: RunRequest) -> str:

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from companion.config import Config, ConfigError, load_config, replace_section
+from companion.io.url import OPTION_HELP
 
 DEFAULT_FLIGHT_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "mock_case2.toml"
 
@@ -46,15 +47,14 @@ def _add_run(sub: Any) -> None:
         description="Connect to a PX4 autopilot, enter OFFBOARD, arm, take off, approach and "
         "track the target's reports, then AUTO.LAND and wait for the disarm.",
     )
-    p.add_argument("--target", required=True, metavar="URL",
-                   help="autopilot link: udp:HOST:PORT / udpin:HOST:PORT (listen), udpout:HOST:PORT")
+    p.add_argument("--target", required=True, metavar="URL", help=OPTION_HELP["autopilot"])
     p.add_argument("--config", default=str(DEFAULT_FLIGHT_CONFIG),
                    help="TOML config (default configs/mock_case2.toml; PX4 SITL: configs/px4_sitl.toml)")
     p.add_argument("--reference", choices=("follow-target", "local-position", "builtin"),
                    default="follow-target",
                    help="target reports: FOLLOW_TARGET or LOCAL_POSITION_NED of flight.target_sysid, "
                    "or the paper's (40) computed on the autopilot clock")
-    p.add_argument("--reference-link", metavar="URL", help="separate UDP link for the target's reports")
+    p.add_argument("--reference-link", metavar="URL", help=OPTION_HELP["reference"])
     p.add_argument("--duration", type=float, default=20.0,
                    help="seconds of tracking (autopilot time) before landing (default 20)")
     p.add_argument("--log", type=Path, default=Path("flights"), help="directory of the .tlog + .jsonl")

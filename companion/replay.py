@@ -7,12 +7,13 @@ recorder's ``.jsonl`` sidecar beside it and, for a flight against the mock, its
 * ``--out DIR``: the figure set of :mod:`companion.plots` from the sidecar's step records
   (and the mock's true disturbance m*d) plus ``summary.md`` embedding them. A figure whose
   data is absent is skipped and the summary says so.
-* ``--to URL --speed N``: every recorded frame sent as one UDP datagram, with the recorded
-  timing divided by N, so QGroundControl or MAVProxy can watch the flight again.
+* ``--to URL --speed N``: every recorded frame sent (one UDP datagram each, or written whole to
+  a TCP server or a serial port: companion/io/url.py), with the recorded timing divided by N,
+  so QGroundControl or MAVProxy can watch the flight again.
 * ``--verify``: recorded SET_ATTITUDE_TARGET instants and values against those re-computed by
   a pluggable ``rerun(inputs)``; see :mod:`companion.replay_verify` (re-exported here).
 
-Only :func:`cmd_replay` touches a socket; the rest takes arrays, files and callables.
+Only :func:`cmd_replay` touches a socket or a port; the rest takes arrays, files and callables.
 """
 
 from __future__ import annotations
@@ -20,7 +21,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import socket
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from companion.io.url import OPTION_HELP, LinkUrl
 from companion.linkbudget import setpoint_indices
 from companion.replay_verify import (
     FlightInputs,
@@ -55,7 +56,7 @@ from companion.tlog import (
 __all__ = [
     "FlightInputs", "Mismatch", "ReplayFigures", "Rerun", "Setpoint", "VerifyResult",
     "add_replay_parser", "cmd_replay", "compare_setpoints", "default_rerun", "find_truth",
-    "load_inputs", "restream", "udp_target", "verify", "wire_setpoints", "write_replay",
+    "load_inputs", "replay_target", "restream", "verify", "wire_setpoints", "write_replay",
 ]
 
 # Names the step signals may carry (the recorder stores whatever the flight loop passes).
@@ -298,17 +299,12 @@ def restream(frames: Sequence[tuple[int, bytes]], send: Callable[[bytes], object
     return len(frames)
 
 
-def udp_target(url: str) -> tuple[str, int]:
-    """``udp:HOST:PORT`` or ``udpout:HOST:PORT`` -> the address replay sends to."""
-    from companion.io.udp import parse_udp_url
+def replay_target(url: str) -> LinkUrl:
+    """Where ``--to`` sends: udpout (``udp:HOST:PORT`` too), tcp or serial; ValueError (one line)
+    for the listening forms (replay only sends) or a malformed URL."""
+    from companion.io.url import parse_link_url
 
-    scheme = url.split(":", 1)[0].lower()
-    if scheme == "udpin":
-        raise ValueError(f"bad --to {url!r}: replay sends; use udp:HOST:PORT or udpout:HOST:PORT")
-    parsed = parse_udp_url(url)
-    if parsed.port == 0:
-        raise ValueError(f"bad --to {url!r}: port 0 cannot be sent to")
-    return parsed.host, parsed.port
+    return parse_link_url(url, "replay", "--to")
 
 
 # ---------------------------------------------------------------- command line
@@ -321,7 +317,7 @@ def add_replay_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("flight", type=Path, help="FLIGHT.tlog (or a directory holding one)")
     p.add_argument("--out", type=Path, help="write the paper's figures and summary.md here")
     p.add_argument("--truth", type=Path, help="the mock's truth file (default: *truth*.jsonl beside)")
-    p.add_argument("--to", metavar="URL", help="re-stream onto udp:HOST:PORT / udpout:HOST:PORT")
+    p.add_argument("--to", metavar="URL", help=OPTION_HELP["replay"])
     p.add_argument("--speed", type=float, default=1.0, help="time scale of --to (2: twice as fast)")
     p.add_argument("--verify", action="store_true", help="re-run the inputs, compare setpoints")
     p.set_defaults(func=cmd_replay)
@@ -345,12 +341,13 @@ def cmd_replay(args: argparse.Namespace, *, rerun: Rerun | None = None) -> int:
             for s in res.skipped:
                 print(f"replay: skipped {s}")
         if args.to:
-            addr = udp_target(args.to)
+            from companion.io.sender import open_sender
+
+            target = replay_target(args.to)
             frames = [(int(scan.t_us[i]), scan.frame(i)) for i in range(scan.n_frames)]
-            family = socket.AF_INET6 if ":" in addr[0] else socket.AF_INET
-            with socket.socket(family, socket.SOCK_DGRAM) as sock:
-                n = restream(frames, lambda b: sock.sendto(b, addr), speed=args.speed)
-            print(f"replay: sent {n} frames to {addr[0]}:{addr[1]}")
+            with open_sender(target) as sender:
+                n = restream(frames, sender.send, speed=args.speed)
+            print(f"replay: sent {n} frames to {target}")
         if args.verify:
             try:
                 result = verify(tlog, rerun)

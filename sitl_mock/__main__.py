@@ -1,4 +1,5 @@
-"""``sitl-mock`` / ``python -m sitl_mock``: a mock PX4 (and a moving target) on UDP.
+"""``sitl-mock`` / ``python -m sitl_mock``: a mock PX4 (and a moving target) on UDP (the onboard
+link also on a serial port, a pseudo-terminal or TCP: ``--serial``, ``--tcp``).
 
 Thin: parse the flags, load and adjust the configuration, run the asyncio server, print.  Exit
 status 0 on a clean stop, 2 on a usage or start-up error (bad config, busy port), printed as a
@@ -57,6 +58,13 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--onboard-port", type=_port, help="local port of the onboard link (14580)")
     ap.add_argument("--onboard-remote", type=_host_port,
                     help="HOST:PORT the onboard link sends to (127.0.0.1:14540)")
+    ap.add_argument("--serial", metavar="DEVICE[:BAUD]|pty",
+                    help="the onboard link on this serial port instead of UDP (BAUD default "
+                         "921600); 'pty': a new pseudo-terminal pair, its path in the ready line "
+                         "(onboard_serial), for companion run --target serial:///dev/pts/N:921600")
+    ap.add_argument("--tcp", type=_port, metavar="PORT",
+                    help="the onboard link served on this TCP port instead of UDP (0: a free "
+                         "port, in the ready line as onboard_tcp), for --target tcp://HOST:PORT")
     ap.add_argument("--gcs-port", type=_port, help="local port of the GCS link (18570)")
     ap.add_argument("--gcs-remote", type=_host_port,
                     help="HOST:PORT the GCS link sends to (127.0.0.1:14550)")
@@ -149,9 +157,14 @@ def main(argv: list[str] | None = None) -> int:
         except SigningKeyError as exc:
             print(f"sitl-mock: error: {exc}", file=sys.stderr)
             return 2
+    if args.serial is not None and args.tcp is not None:
+        print("sitl-mock: error: --serial and --tcp both carry the onboard link: give one",
+              file=sys.stderr)
+        return 2
     opts = RunOptions(speed=args.speed, duration_s=args.duration, truth_path=args.truth,
                       status_interval_s=args.status_interval, lockstep=args.lockstep,
-                      signing_key=key, max_catch_up_s=args.max_catch_up)
+                      signing_key=key, max_catch_up_s=args.max_catch_up,
+                      serial=args.serial, tcp_port=args.tcp)
     try:
         counters = asyncio.run(serve(cfg, opts))
     except MockError as exc:

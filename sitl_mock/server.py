@@ -1,5 +1,8 @@
 """The asyncio edge: two UDP links as PX4 SITL opens them, and the real-time (or N x) clock.
 
+The onboard link may instead be a byte stream (``RunOptions.serial`` / ``tcp_port``): a serial
+device or pseudo-terminal, or a TCP server (sitl_mock/stream.py), as a vehicle's TELEM2 port is.
+
 Only this module touches sockets and the wall clock.  Simulated time is
 ``(loop.time() - start) * speed``; every tick the autopilot and the target are advanced to it and
 their datagrams are sent.
@@ -43,6 +46,7 @@ import numpy as np
 from sitl_mock.autopilot import GCS, ONBOARD, Autopilot
 from sitl_mock.config import MockConfig
 from sitl_mock.signing import Verifier, timestamp_10us
+from sitl_mock.stream import SerialStream, StreamError, TcpStream
 from sitl_mock.target import TargetSystem
 from sitl_mock.truth import TruthWriter
 
@@ -91,6 +95,8 @@ class RunOptions:
     lockstep: bool = False  # time advances only on the client's SYSTEM_TIME
     max_catch_up_s: float = MAX_CATCH_UP_S  # see MockServer.sim_now; 0 = follow the wall clock
     signing_key: bytes | None = field(default=None, repr=False)  # 32 bytes: signing required
+    serial: str | None = None  # onboard link on this serial device ("pty": a new pty pair)
+    tcp_port: int | None = None  # onboard link served on this TCP port (0: a free one)
 
 
 class _Protocol(asyncio.DatagramProtocol):
@@ -131,8 +137,14 @@ class MockServer:
         link = cfg.link
         self.peers = [Peers((link.onboard_remote_address, link.onboard_remote_port)),
                       Peers((link.gcs_remote_address, link.gcs_remote_port))]
-        self.transports: list[asyncio.DatagramTransport] = []
-        self.bound: list[Address] = []
+        self.transports: list[asyncio.DatagramTransport | None] = []
+        self.bound: list[Address | None] = []
+        # the onboard link on a byte stream instead of UDP (sitl_mock/stream.py)
+        self.stream: SerialStream | TcpStream | None = None
+        if opts.serial is not None:
+            self.stream = SerialStream(opts.serial, self._on_stream_packet)
+        elif opts.tcp_port is not None:
+            self.stream = TcpStream(link.bind_address, opts.tcp_port, self._on_stream_packet)
         self.send_errors = 0
         self.rx_datagrams = [0, 0]  # datagrams received per link, whatever they held
         self._bad_logged: list[dict[str, int]] = [{}, {}]  # counters at the last bad-input log
@@ -157,6 +169,11 @@ class MockServer:
                     raise MockError(f"cannot resolve remote address {peers.default[0]!r}") from None
                 peers.default = (host, peers.default[1])
         for k, port in ((ONBOARD, link.onboard_local_port), (GCS, link.gcs_local_port)):
+            if k == ONBOARD and self.stream is not None:  # the onboard link is the stream
+                self.transports.append(None)
+                self.bound.append(None)
+                continue
+
             def factory(k: int = k) -> _Protocol:
                 return _Protocol(self, k)
 
@@ -172,6 +189,14 @@ class MockServer:
             self.transports.append(transport)  # type: ignore[arg-type]
             _enlarge_receive_buffer(transport)
             self.bound.append(transport.get_extra_info("sockname")[:2])
+        try:
+            if isinstance(self.stream, SerialStream):
+                self.stream.open(loop)
+            elif isinstance(self.stream, TcpStream):
+                await self.stream.open(loop)
+        except StreamError as exc:
+            self.close()
+            raise MockError(str(exc)) from None
         self._wall0 = loop.time()
         self._wall_last = self._wall0
         if self.opts.signing_key is not None:
@@ -199,8 +224,11 @@ class MockServer:
 
     def close(self) -> None:
         for t in self.transports:
-            t.close()
+            if t is not None:
+                t.close()
         self.transports = []
+        if self.stream is not None:
+            self.stream.close()
 
     def sim_now(self) -> float:
         """Simulated time: the wall clock times ``speed``, except that one step of it never
@@ -229,7 +257,7 @@ class MockServer:
     def on_datagram(self, link: int, data: bytes, addr: Any) -> None:
         self.rx_datagrams[link] += 1
         self.ap.advance(self.sim_now())
-        if self.ap.receive(link, data) > 0:
+        if self.ap.receive(link, data) > 0 and addr is not None:
             self.peers[link].note_valid(addr)
         if self.ap.clock_requests:
             t_s = max(self.ap.clock_requests)
@@ -240,20 +268,31 @@ class MockServer:
                 self._send_target(self.target.advance(self.ap.t_s))
         self.flush()
 
+    def _on_stream_packet(self, packet: bytes) -> None:
+        """A frame (or a run of garbage) from the onboard byte stream: as a datagram."""
+        self.on_datagram(ONBOARD, packet, None)
+
+    def _send(self, link: int, data: bytes) -> None:
+        if link == ONBOARD and self.stream is not None:
+            self.stream.write(data)
+            return
+        transport = self.transports[link]
+        if transport is not None:
+            for dest in self.peers[link].destinations():
+                transport.sendto(data, dest)
+
     def flush(self) -> None:
         if not self.transports:
             return
         for link, data in self.ap.data_to_send():
-            for dest in self.peers[link].destinations():
-                self.transports[link].sendto(data, dest)
+            self._send(link, data)
 
     def _send_target(self, datagrams: list[bytes]) -> None:
         if not self.transports:
             return
         for data in datagrams:
             for link in (ONBOARD, GCS):
-                for dest in self.peers[link].destinations():
-                    self.transports[link].sendto(data, dest)
+                self._send(link, data)
 
     def log_bad_input(self) -> list[str]:
         """One log line per link and kind of bad input that grew since the last call."""
@@ -318,6 +357,8 @@ class MockServer:
             counters["clock_slip_s"] = round(self.clock_slip_s, 6)
             counters["onboard_datagrams"] = self.rx_datagrams[ONBOARD]
             counters["gcs_datagrams"] = self.rx_datagrams[GCS]
+            if self.stream is not None:  # packets of the stream are in onboard_datagrams
+                counters["stream_tx_dropped"] = self.stream.tx_dropped
             if truth:
                 truth.write_states(self.ap.truth_to_write())
                 truth.close(self.ap.t_s, counters)
@@ -335,13 +376,19 @@ async def serve(cfg: MockConfig, opts: RunOptions, ready_out: IO[str] = sys.stdo
             loop.add_signal_handler(sig, server.stop)
         except (NotImplementedError, RuntimeError):
             pass
+    onboard = server.bound[ONBOARD]
     ready = {
-        "onboard_local": list(server.bound[ONBOARD]), "gcs_local": list(server.bound[GCS]),
+        "onboard_local": list(onboard) if onboard else None,
+        "gcs_local": list(server.bound[GCS] or ()),
         "onboard_remote": list(server.peers[ONBOARD].default or ()),
         "gcs_remote": list(server.peers[GCS].default or ()), "speed": opts.speed,
         "target_system_id": cfg.target.system_id if cfg.target.enabled else None,
         "signing": opts.signing_key is not None,
     }
+    if isinstance(server.stream, SerialStream):
+        ready["onboard_serial"] = server.stream.path  # e.g. /dev/pts/3: the client opens this
+    elif isinstance(server.stream, TcpStream):
+        ready["onboard_tcp"] = list(server.stream.bound or ())
     print("sitl-mock ready " + json.dumps(ready), file=ready_out, flush=True)
     truth_fh = open(opts.truth_path, "w", encoding="utf-8") if opts.truth_path else None
     try:

@@ -24,8 +24,8 @@ from companion.replay import (
     Setpoint,
     add_replay_parser,
     compare_setpoints,
+    replay_target,
     restream,
-    udp_target,
     verify,
     write_replay,
 )
@@ -147,15 +147,18 @@ def test_restream_keeps_order_and_scaled_timing() -> None:
     assert [t for t, _ in sent] == pytest.approx([0.0, 0.25, 0.25, 1.0])
 
 
-@pytest.mark.parametrize("url, ok", [("udp:127.0.0.1:14550", True), ("udpout:localhost:9", True),
-                                     ("udpin:0.0.0.0:14550", False), ("tcp:1.2.3.4:5", False),
-                                     ("udp:127.0.0.1:0", False)])
-def test_udp_target(url: str, ok: bool) -> None:
-    if ok:
-        assert udp_target(url)[1] > 0
+@pytest.mark.parametrize("url, kind", [
+    ("udp:127.0.0.1:14550", "udpout"),  # the old form keeps its meaning here: send
+    ("udpout:localhost:9", "udpout"), ("udpout://127.0.0.1:9", "udpout"),
+    ("tcp://1.2.3.4:5", "tcp"), ("serial:///dev/ttyUSB0:57600", "serial"),
+    ("udpin:0.0.0.0:14550", None), ("udp://:14550", None),  # listening forms: refused
+    ("udp:127.0.0.1:0", None)])
+def test_replay_target(url: str, kind: str | None) -> None:
+    if kind is not None:
+        assert replay_target(url).kind == kind
     else:
         with pytest.raises(ValueError):
-            udp_target(url)
+            replay_target(url)
 
 
 def test_restream_is_received_in_full_by_pymavlink(tmp_path: Path) -> None:

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from companion.config import Config, load_config
+from companion.io.url import OPTION_HELP
 
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_BASE = ROOT / "configs" / "identify_base.toml"
@@ -34,8 +35,8 @@ def add_identify_parser(sub: Any) -> None:
     )
     p.add_argument("flight", nargs="?", metavar="FLIGHT",
                    help="a recorded .tlog (or a directory: its newest) to fit instead of flying")
-    p.add_argument("--target", metavar="URL", help="autopilot link to fly the identification on, "
-                   "e.g. udp:127.0.0.1:14540")
+    p.add_argument("--target", metavar="URL", help="fly the identification on this "
+                   + OPTION_HELP["autopilot"])
     p.add_argument("--config", help="base config: the nominal mass the thrust scale is for, the "
                    "limits and the take-off altitude (and with --hover paper the controller) "
                    "(default with --target: configs/identify_base.toml; with FLIGHT: the flight's "

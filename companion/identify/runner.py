@@ -1,6 +1,7 @@
-"""The edge of ``companion identify --target``: fly the identification flight over UDP.
+"""The edge of ``companion identify --target``: fly the identification flight over a link
+(UDP, TCP or serial: companion/io/url.py).
 
-The same wiring as ``companion run`` (companion/app.py): one UDP link, the offboard session,
+The same wiring as ``companion run`` (companion/app.py): one link, the offboard session,
 the flight recorder (.tlog + .jsonl), and :func:`companion.app.fly` shuttling datagrams; only
 the flight core is :class:`~companion.identify.mission.IdentifyCore`.  Ctrl-C / SIGTERM land.
 """
@@ -29,7 +30,7 @@ from companion.identify.mission import (
     identification_config,
     identification_options,
 )
-from companion.io.udp import UdpOpenError, open_udp, parse_udp_url
+from companion.io.links import LinkOpenError, open_link, parse_link_url
 from companion.link.session import OffboardSession
 from companion.recorder import open_recorder_in
 
@@ -44,12 +45,12 @@ def fly_identification(url: str, cfg: Config, plan: ExcitationPlan, log_dir: Pat
 
 async def _fly(url: str, cfg: Config, plan: ExcitationPlan, log_dir: Path, verbose: bool,
                hover: HoverGains | None) -> tuple[dict[str, Any], bool]:
-    parse_udp_url(url)  # ValueError: one line
+    target = parse_link_url(url, "autopilot", "--target")  # ValueError: one line
     cfg = identification_config(cfg)
     options = identification_options(plan)
     try:
-        link = await open_udp(url)
-    except UdpOpenError as exc:
+        link = await open_link(target)
+    except LinkOpenError as exc:
         raise RunError(str(exc)) from None
     try:
         stem = "identify-" + time.strftime("%Y%m%d-%H%M%S", time.gmtime())

@@ -1,13 +1,14 @@
 """Asyncio UDP edge: MAVLink-style URLs and a datagram endpoint that only shuttles bytes.
 
-URL forms (as MAVProxy / MAVSDK users know them):
+URL forms (parsed by companion/io/url.py, the one parser of every command; TCP and serial are
+companion/io/stream.py):
 
-* ``udp:HOST:PORT`` or ``udpin:HOST:PORT`` -- listen on HOST:PORT; reply to the address
+* ``udpin://HOST:PORT``, ``udp://:PORT``, ``udp:HOST:PORT`` or ``udpin:HOST:PORT`` -- listen on HOST:PORT; reply to the address
   that last sent a *valid* frame. The endpoint cannot judge validity itself (it knows no
   MAVLink), so the driver calls :meth:`UdpLink.set_peer` when the session says a
   datagram came from the autopilot (``ReceiveResult.from_autopilot``); garbage or a
   stranger's frames therefore never redirect us.
-* ``udpout:HOST:PORT`` -- send to HOST:PORT from an ephemeral port; the peer is fixed.
+* ``udpout://HOST:PORT`` or ``udpout:HOST:PORT`` -- send to HOST:PORT from an ephemeral port; the peer is fixed.
 
 Construction does no I/O; ``await open_udp(url)`` binds the socket. Errors opening it
 are one-line :class:`UdpOpenError` messages (:class:`PortBusyError` for a busy port).
@@ -22,10 +23,13 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Literal
 
+from companion.io.url import LinkOpenError
+from companion.io.url import parse_link_url as _parse_link
+
 Address = tuple[str, int]
 
 
-class UdpOpenError(OSError):
+class UdpOpenError(LinkOpenError):
     """The endpoint could not be opened; ``str(exc)`` is one line for the user."""
 
 
@@ -47,32 +51,15 @@ class UdpUrl:
 
 
 def parse_udp_url(url: str) -> UdpUrl:
-    """Parse a MAVLink UDP URL; raise ValueError with a one-line message if malformed.
-
-    Port 0 is allowed for listening (the OS picks a free port) but not for udpout.
+    """Parse a UDP link URL with the one parser of every command (companion/io/url.py), where a
+    bare ``udp:HOST:PORT`` listens; raise ValueError with a one-line message if malformed or not
+    UDP.  Port 0 is allowed for listening (the OS picks a free port) but not for udpout.
     """
-    if not isinstance(url, str) or ":" not in url:
-        raise ValueError(f"bad link URL {url!r}: expected udp:HOST:PORT, udpin:HOST:PORT or udpout:HOST:PORT")
-    scheme, rest = url.split(":", 1)
-    modes = {"udp": "in", "udpin": "in", "udpout": "out"}
-    if scheme.lower() not in modes:
-        raise ValueError(f"bad link URL {url!r}: scheme must be udp, udpin or udpout")
-    mode = modes[scheme.lower()]
-    rest = rest.removeprefix("//")
-    host, sep, port_text = rest.rpartition(":")
-    if not sep or not host:
-        raise ValueError(f"bad link URL {url!r}: expected {scheme}:HOST:PORT")
-    if host.startswith("[") and host.endswith("]"):
-        host = host[1:-1]
-    if not host or any(c.isspace() for c in host) or "/" in host:
-        raise ValueError(f"bad link URL {url!r}: bad host {host!r}")
-    if not port_text.isdigit():
-        raise ValueError(f"bad link URL {url!r}: port {port_text!r} is not a number")
-    port = int(port_text)
-    low = 0 if mode == "in" else 1
-    if not low <= port <= 65535:
-        raise ValueError(f"bad link URL {url!r}: port {port} outside {low}..65535")
-    return UdpUrl(mode, host, port)  # type: ignore[arg-type]
+    parsed = _parse_link(url, "autopilot", "a UDP link")
+    if parsed.kind not in ("udpin", "udpout"):
+        raise ValueError(f"bad link URL {url!r}: {parsed.kind} is not a UDP link "
+                         "(companion.io.links.open_link opens it)")
+    return UdpUrl("in" if parsed.kind == "udpin" else "out", parsed.host, parsed.port)
 
 
 @dataclass(frozen=True, slots=True)

@@ -14,7 +14,9 @@ datagram for frames itself, classifies every defect by kind, and hands only
 well-formed, CRC-checked, finite frames to pymavlink's decoder.
 
 A UDP datagram is self-contained: a frame cut at the end of a datagram is counted as
-``truncated``; nothing is carried over to the next datagram.
+``truncated``; nothing is carried over to the next datagram.  A byte stream (serial, TCP) is cut
+into such packets first by :class:`companion.link.framing.StreamFramer`, which holds a partial
+frame back until it is complete.
 
 MAVLink 2 signing: ``enable_signing`` installs the key into pymavlink's own signing
 state, so outgoing frames are signed by ``msg.pack`` and incoming signatures (and
@@ -39,6 +41,7 @@ __all__ = [
     "DecodedFrame",
     "MavlinkCodec",
     "dialect",
+    "frame_crc_ok",
     "signing_timestamp_10us",
 ]
 
@@ -138,6 +141,16 @@ def _crc(frame_without_crc: bytes, crc_extra: int) -> int:
     acc = dialect.x25crc(frame_without_crc[1:])
     acc.accumulate(bytes((crc_extra,)))
     return int(acc.crc)
+
+
+def frame_crc_ok(frame_to_crc: bytes, msgid: int) -> bool:
+    """True if ``frame_to_crc`` (magic .. CRC, without signature) has the right checksum for
+    ``msgid`` in this dialect; False for an unknown message id (it cannot be checked)."""
+    cls = dialect.mavlink_map.get(msgid)
+    if cls is None or len(frame_to_crc) < 3:
+        return False
+    crc_rx = frame_to_crc[-2] | (frame_to_crc[-1] << 8)
+    return _crc(frame_to_crc[:-2], cls.crc_extra) == crc_rx
 
 
 class MavlinkCodec:
