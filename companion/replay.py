@@ -329,6 +329,7 @@ def cmd_replay(args: argparse.Namespace, *, rerun: Rerun | None = None) -> int:
     try:
         if not (args.out or args.to or args.verify):
             raise ValueError("nothing to do: give --out DIR, --to URL and/or --verify")
+        target = replay_target(args.to) if args.to else None  # a bad URL: refused first
         tlog = resolve_tlog(args.flight)
         scan = scan_tlog(tlog)
         code = 0
@@ -340,10 +341,9 @@ def cmd_replay(args: argparse.Namespace, *, rerun: Rerun | None = None) -> int:
             print(f"replay: {len(res.figures)} figures and {res.summary}")
             for s in res.skipped:
                 print(f"replay: skipped {s}")
-        if args.to:
+        if target is not None:
             from companion.io.sender import open_sender
 
-            target = replay_target(args.to)
             frames = [(int(scan.t_us[i]), scan.frame(i)) for i in range(scan.n_frames)]
             with open_sender(target) as sender:
                 n = restream(frames, sender.send, speed=args.speed)

@@ -169,7 +169,8 @@ async def open_tcp(url: LinkUrl, *, queue_size: int = 4096,
     except OSError as exc:
         hint = (" (is mavlink-router or the simulator serving TCP there?)"
                 if exc.errno == errno.ECONNREFUSED else "")
-        raise LinkOpenError(f"cannot connect to {url}: {exc.strerror or exc}{hint}") from None
+        reason = os.strerror(exc.errno) if exc.errno else str(exc)
+        raise LinkOpenError(f"cannot connect to {url}: {reason}{hint}") from None
 
     def write(data: bytes) -> int:
         transport.write(data)
