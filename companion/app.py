@@ -1,4 +1,5 @@
-"""The asyncio edge of ``companion run``: UDP link(s) <-> session <-> flight core -> recorder.
+"""The asyncio edge of ``companion run``: link(s) (UDP, TCP or serial: companion/io/links.py) <->
+session <-> flight core -> recorder.
 
 Everything is passed in (links, session, core, recorder, stop event), so tests and the demo wire
 their own.  The loop only shuttles: a datagram in -> ``session.receive_datagram`` -> events ->

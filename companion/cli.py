@@ -96,6 +96,9 @@ def _add_demo(sub: Any) -> None:
     p.add_argument("--config", type=Path, default=None,
                    help="companion config (default configs/mock_case2.toml; "
                         "configs/mock_case2_lowrate.toml is the link profile)")
+    p.add_argument("--link", choices=("udp", "serial", "tcp"), default="udp",
+                   help="the mock's onboard link: udp (as PX4 SITL, default), serial (a "
+                        "pseudo-terminal pair, as a TELEM2 cable) or tcp")
     p.add_argument("--mock-config", type=Path, default=None, metavar="FILE",
                    help="the mock's vehicle (sitl-mock --config; default configs/mock.toml); "
                         "configs/mock_px4sih.toml answers like PX4 SIH (fly it with "
@@ -299,7 +302,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         load_mock_config(args.mock_config)  # its ConfigError is a ValueError: rc 2, one line
     try:
         summary, ok = run_demo(args.duration, args.speed, args.log, not args.quiet, args.seed,
-                               cfg=cfg, mock_config=args.mock_config)
+                               cfg=cfg, mock_config=args.mock_config, link=args.link)
     except RunError as exc:
         print(f"companion demo: error: {exc}", file=sys.stderr)
         return 1

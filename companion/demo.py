@@ -21,18 +21,21 @@ ROOT = Path(__file__).resolve().parents[1]
 DEMO_CONFIG = ROOT / "configs" / "mock_case2.toml"
 TARGET_RATE_HZ = 20.0
 TARGET_NOISE_M = 0.005
+DEMO_LINKS = {"udp": (), "serial": ("--serial", "pty"), "tcp": ("--tcp", "0")}  # sitl-mock flags
 
 
 def run_demo(duration_s: float, speed: float, log_dir: Path, verbose: bool,
              seed: int = 1, cfg: Config | None = None, target_rate_hz: float = TARGET_RATE_HZ,
              stem: str | None = None,
-             mock_config: Path | None = None) -> tuple[dict[str, Any], bool]:
+             mock_config: Path | None = None, link: str = "udp") -> tuple[dict[str, Any], bool]:
     """Start the mock, fly, stop the mock; returns (summary, ok).
 
     ``cfg`` (default configs/mock_case2.toml), the target's report rate and the log stem are
     parameters so that benchmarks/compare.py flies exactly this flight with other settings;
     ``mock_config`` is the mock's own configuration (``sitl-mock --config``; default its
-    built-in vehicle, e.g. configs/mock_px4sih.toml for the PX4 SIH-like one).
+    built-in vehicle, e.g. configs/mock_px4sih.toml for the PX4 SIH-like one).  ``link``: the
+    onboard link, ``udp`` (as PX4 SITL), ``serial`` (a pseudo-terminal pair, as a TELEM2 cable)
+    or ``tcp`` (the mock serves TCP).
     """
     from sitl_mock.launch import start_mock
 
@@ -42,12 +45,18 @@ def run_demo(duration_s: float, speed: float, log_dir: Path, verbose: bool,
     stem = stem or "demo-" + time.strftime("%Y%m%d-%H%M%S", time.gmtime())
     log_dir.mkdir(parents=True, exist_ok=True)
     truth = log_dir / f"{stem}.truth.jsonl"
+    if link not in DEMO_LINKS:
+        raise ValueError(f"--link must be one of {', '.join(DEMO_LINKS)}, got {link!r}")
     mock_args = ("--config", str(mock_config)) if mock_config is not None else ()
+    mock_args += DEMO_LINKS[link]
     mock = start_mock("--speed", f"{speed:g}", "--seed", str(seed), "--truth", str(truth),
                       "--target-rate", f"{target_rate_hz:g}", "--target-noise", f"{TARGET_NOISE_M:g}",
                       *mock_args)
     try:
-        req = RunRequest(f"udpin:127.0.0.1:{mock.onboard_remote}", cfg,
+        url = {"udp": lambda: f"udpin://127.0.0.1:{mock.onboard_remote}",
+               "serial": lambda: f"serial://{mock.ready['onboard_serial']}:921600",
+               "tcp": lambda: "tcp://{}:{}".format(*mock.ready["onboard_tcp"])}[link]()
+        req = RunRequest(url, cfg,
                          FlightOptions(duration_s=duration_s, settle_s=cfg.simulation.settle_s),
                          log_dir, verbose=verbose, log_stem=stem)
         summary, ok = run_flight(req)

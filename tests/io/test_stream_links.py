@@ -175,3 +175,19 @@ def test_replay_to_tcp_sends_every_recorded_frame(tmp_path: Path) -> None:
         code = _cli(["replay", str(tlog), "--to", f"tcp://127.0.0.1:{port}", "--speed", "50"])
         t.join(timeout=30)
     assert code == 0 and bytes(received) == expected and scan.n_frames > 10
+
+
+@pytest.mark.parametrize("url", ["udp://:0", "udpin://:0", "udpin://0.0.0.0:0"])
+def test_mavsdk_udp_forms_listen_on_every_interface(url: str) -> None:
+    async def main() -> None:
+        link = await open_link(url)
+        try:
+            host, port = link.local_address  # type: ignore[union-attr]
+            assert host == "0.0.0.0"
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+                s.sendto(FRAMES[0], ("127.0.0.1", port))
+            assert (await asyncio.wait_for(link.recv(), 10)).data == FRAMES[0]
+        finally:
+            link.close()
+
+    asyncio.run(main())
