@@ -199,8 +199,8 @@ async def fly(
                     data = await asyncio.wait_for(link.recv(), TICK_S)
                 except TimeoutError:
                     data = None
-                except ConnectionError:
-                    raise NoAutopilotError(f"link {link.url} closed") from None
+                except ConnectionError as exc:  # a stream ended (device gone, server closed)
+                    raise NoAutopilotError(f"link {link.url} closed ({exc})") from None
             t_rx = time.perf_counter()  # the datagram leaves the endpoint's queue
             now = loop.time()
             batch = [data] if data is not None else []

@@ -8,6 +8,11 @@ take them fast enough (a slow radio), at most ``max_tx_pending`` bytes wait and 
 is dropped whole and counted (``tx_dropped``): never half a frame, never an unbounded backlog of
 stale setpoints.
 
+On a serial port the bound is line time, not bytes: at most ``MAX_TX_QUEUE_S`` of it may wait
+(what the kernel's output queue holds, read with TIOCOUTQ, plus ours), so a 57600-baud radio
+queues 576 bytes, not seconds of setpoints that would all arrive stale.  (A pseudo-terminal
+reports no output queue: there its ~20 KB kernel buffer comes on top.)
+
 The peer is fixed (the device, the server); :meth:`StreamLink.set_peer` does nothing.  When the
 stream ends (the server closed, the device went away) the link closes and ``recv`` raises
 ConnectionError once the queue is drained; ``close_reason`` says why.
@@ -21,7 +26,10 @@ from __future__ import annotations
 
 import asyncio
 import errno
+import fcntl
 import os
+import sys
+import termios
 from collections import deque
 from collections.abc import Callable
 from typing import Any
@@ -32,7 +40,9 @@ from companion.link.framing import StreamFramer
 
 TCP_CONNECT_TIMEOUT_S = 5.0  # wall seconds to wait for the TCP server to accept, s
 READ_CHUNK_BYTES = 4096  # bytes read from a serial port per wake-up
-MAX_TX_PENDING_BYTES = 16384  # bytes that may wait to be written before frames are dropped
+MAX_TX_PENDING_BYTES = 16384  # TCP: bytes that may wait to be written before frames are dropped
+MAX_TX_QUEUE_S = 0.1  # serial: line time that may wait to be sent (kernel queue + ours), s
+MIN_TX_QUEUE_BYTES = 512  # serial: whatever the baud rate, two setpoints and a command may wait
 
 
 class StreamLink:
@@ -102,7 +112,7 @@ class StreamLink:
         """Wait for the next packet; raise ConnectionError once closed and drained."""
         while not self._queue:
             if self._closed:
-                raise ConnectionError(f"{self.url}: {self.close_reason or 'closed'}")
+                raise ConnectionError(self.close_reason or "closed")
             self._ready.clear()
             await self._ready.wait()
         return self._queue.popleft()
@@ -202,13 +212,28 @@ def open_serial_port(url: LinkUrl) -> Any:
                             ) from None
 
 
+def serial_tx_limit_bytes(baud: int) -> int:
+    """Bytes that may wait to be sent on a serial line: ``MAX_TX_QUEUE_S`` of line time (10 bits
+    a byte, 8N1), at least ``MIN_TX_QUEUE_BYTES``."""
+    return max(MIN_TX_QUEUE_BYTES, int(baud / 10 * MAX_TX_QUEUE_S))
+
+
+def _kernel_out_queue(fd: int) -> int:
+    """Bytes written but not yet sent by the driver (0 where the driver does not say)."""
+    try:
+        raw = fcntl.ioctl(fd, termios.TIOCOUTQ, b"\0\0\0\0")
+    except OSError:
+        return 0
+    return max(0, int.from_bytes(raw, sys.byteorder, signed=True))
+
+
 async def open_serial(url: LinkUrl, *, queue_size: int = 4096) -> StreamLink:
     """Open ``serial://DEVICE:BAUD`` (raw 8N1, exclusive); LinkOpenError (one line) if it cannot."""
     loop = asyncio.get_running_loop()
     port = open_serial_port(url)
     fd = port.fileno()
     os.set_blocking(fd, False)
-    link = StreamLink(url, queue_size)
+    link = StreamLink(url, queue_size, max_tx_pending=serial_tx_limit_bytes(url.baud))
     pending = bytearray()
 
     def on_readable() -> None:
@@ -237,22 +262,22 @@ async def open_serial(url: LinkUrl, *, queue_size: int = 4096) -> StreamLink:
             link._on_closed(f"write failed: {exc.strerror or exc}")
             return
         del pending[:n]
-        link.tx_pending = len(pending)
+        link.tx_pending = len(pending) + _kernel_out_queue(fd)
         if not pending:
             loop.remove_writer(fd)
 
     def write(data: bytes) -> int:
         if pending:
             pending.extend(data)
-            return len(pending)
-        try:
-            n = os.write(fd, data)
-        except (BlockingIOError, InterruptedError):
-            n = 0
-        if n < len(data):
-            pending.extend(data[n:])
-            loop.add_writer(fd, on_writable)
-        return len(pending)
+        else:
+            try:
+                n = os.write(fd, data)
+            except (BlockingIOError, InterruptedError):
+                n = 0
+            if n < len(data):
+                pending.extend(data[n:])
+                loop.add_writer(fd, on_writable)
+        return len(pending) + _kernel_out_queue(fd)
 
     closed = False
 

@@ -90,3 +90,30 @@ def test_a_link_that_cannot_be_opened_is_one_line(url: str, message: str, tmp_pa
                      timeout_s=60)
     assert proc.returncode == 1, proc.stderr
     assert proc.stderr.strip().count("\n") == 0 and message in proc.stderr
+
+
+def test_a_serial_link_that_goes_away_in_flight_ends_the_run_with_one_line(tmp_path: Path) -> None:
+    """The mock dies in flight (the cable is pulled): the pty hangs up, the companion says which
+    link closed and why, in one line, rc 1 -- no traceback, no waiting forever."""
+    mock = start_mock("--speed", "1", "--serial", "pty")
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    url = f"serial://{mock.ready['onboard_serial']}:921600"
+    proc = subprocess.Popen([sys.executable, "-m", "companion", "run", "--target", url,
+                             "--duration", "60", "--log", str(tmp_path)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env, cwd=str(ROOT))
+    try:
+        assert proc.stderr is not None
+        for line in proc.stderr:
+            if "armed; taking off" in line:
+                mock.proc.kill()
+                break
+        rest = proc.stderr.read()
+        assert proc.wait(timeout=60) == 1
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        mock.stop()
+    errors = [line for line in rest.splitlines() if "error" in line]
+    assert len(errors) == 1 and "Traceback" not in rest
+    assert f"link {url} closed" in errors[0] and "Input/output error" in errors[0]

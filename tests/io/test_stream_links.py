@@ -191,3 +191,36 @@ def test_mavsdk_udp_forms_listen_on_every_interface(url: str) -> None:
             link.close()
 
     asyncio.run(main())
+
+
+def test_a_slow_serial_line_drops_whole_frames_instead_of_queueing_stale_ones() -> None:
+    """Nobody reads the pty: once the kernel's buffer is full, at most 0.1 s of 57600-baud line
+    time waits with us and every further frame is dropped whole and counted; what did go out is
+    whole frames only."""
+    from companion.io.stream import serial_tx_limit_bytes
+    from companion.link.framing import StreamFramer
+
+    master, path = raw_pty()
+    frame = FRAMES[1]
+
+    async def main() -> tuple[int, int]:
+        link = await open_link(f"serial://{path}:57600")
+        for _ in range(2000):
+            assert link.send(frame) or link.tx_dropped > 0
+            assert link.tx_pending <= serial_tx_limit_bytes(57600)
+        sent, dropped = link.tx_datagrams, link.tx_dropped
+        framer = StreamFramer()
+        out: list[bytes] = []
+        while select.select([master], [], [], 0.5)[0]:  # drain what reached the line
+            out += framer.feed(os.read(master, 65536))
+            await asyncio.sleep(0)  # let the link write what it kept back
+        link.close()
+        assert framer.garbage_bytes == 0 and framer.pending_bytes == 0
+        assert out == [frame] * sent
+        return sent, dropped
+
+    try:
+        sent, dropped = asyncio.run(main())
+    finally:
+        os.close(master)
+    assert dropped > 0 and sent + dropped == 2000
