@@ -116,4 +116,5 @@ def test_a_serial_link_that_goes_away_in_flight_ends_the_run_with_one_line(tmp_p
         mock.stop()
     errors = [line for line in rest.splitlines() if "error" in line]
     assert len(errors) == 1 and "Traceback" not in rest
-    assert f"link {url} closed" in errors[0] and "Input/output error" in errors[0]
+    assert f"link {url} closed" in errors[0]
+    assert "Input/output error" in errors[0] or "end of file" in errors[0]  # how a pty hangs up
