@@ -13,6 +13,7 @@ from typing import Any
 from companion import __version__
 from companion.config import Config, ConfigError, load_config, replace_section
 from companion.config_files import config_path, resolve_config
+from companion.io.url import OPTION_HELP
 
 DEFAULT_FLIGHT_CONFIG = config_path("mock_case2")  # shipped: found in a checkout or installed
 LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
@@ -50,15 +51,14 @@ def _add_run(sub: Any) -> None:
         description="Connect to a PX4 autopilot, enter OFFBOARD, arm, take off, approach and "
         "track the target's reports, then AUTO.LAND and wait for the disarm.",
     )
-    p.add_argument("--target", required=True, metavar="URL",
-                   help="autopilot link: udp:HOST:PORT / udpin:HOST:PORT (listen), udpout:HOST:PORT")
+    p.add_argument("--target", required=True, metavar="URL", help=OPTION_HELP["autopilot"])
     p.add_argument("--config", default=str(DEFAULT_FLIGHT_CONFIG),
                    help="TOML config file or shipped name (default mock_case2; PX4 SITL: px4_sitl)")
     p.add_argument("--reference", choices=("follow-target", "local-position", "builtin"),
                    default="follow-target",
                    help="target reports: FOLLOW_TARGET or LOCAL_POSITION_NED of flight.target_sysid, "
                    "or the paper's (40) computed on the autopilot clock")
-    p.add_argument("--reference-link", metavar="URL", help="separate UDP link for the target's reports")
+    p.add_argument("--reference-link", metavar="URL", help=OPTION_HELP["reference"])
     p.add_argument("--duration", type=float, default=20.0,
                    help="seconds of tracking (autopilot time) before landing (default 20)")
     p.add_argument("--log", type=Path, default=Path("flights"), help="directory of the .tlog + .jsonl")
@@ -100,6 +100,9 @@ def _add_demo(sub: Any) -> None:
     p.add_argument("--config", type=Path, default=None,
                    help="companion config (default configs/mock_case2.toml; "
                         "configs/mock_case2_lowrate.toml is the link profile)")
+    p.add_argument("--transport", choices=("udp", "serial", "tcp"), default="udp",
+                   help="the mock's onboard link: udp (as PX4 SITL, default), serial (a "
+                        "pseudo-terminal pair, as a TELEM2 cable) or tcp")
     p.add_argument("--mock-config", type=Path, default=None, metavar="FILE|NAME",
                    help="the mock's vehicle (sitl-mock --config; default configs/mock.toml); "
                         "configs/mock_px4sih.toml answers like PX4 SIH (fly it with "
@@ -335,7 +338,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         load_profile(args.link)
     try:
         summary, ok = run_demo(args.duration, args.speed, args.log, not args.quiet, args.seed,
-                               cfg=cfg, mock_config=args.mock_config, link=args.link)
+                               cfg=cfg, mock_config=args.mock_config, link=args.link,
+                               transport=args.transport)
     except RunError as exc:
         print(f"companion demo: error: {exc}", file=sys.stderr)
         return 1

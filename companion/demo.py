@@ -21,12 +21,13 @@ from companion.flight import FlightOptions
 DEMO_CONFIG = config_path("mock_case2")  # shipped: found in a checkout or installed
 TARGET_RATE_HZ = 20.0
 TARGET_NOISE_M = 0.005
+DEMO_TRANSPORTS = {"udp": (), "serial": ("--serial", "pty"), "tcp": ("--tcp", "0")}  # sitl-mock flags
 
 
 def run_demo(duration_s: float, speed: float, log_dir: Path, verbose: bool,
              seed: int = 1, cfg: Config | None = None, target_rate_hz: float = TARGET_RATE_HZ,
              stem: str | None = None, mock_config: Path | None = None,
-             link: str | None = None) -> tuple[dict[str, Any], bool]:
+             link: str | None = None, transport: str = "udp") -> tuple[dict[str, Any], bool]:
     """Start the mock, fly, stop the mock; returns (summary, ok).
 
     ``cfg`` (default configs/mock_case2.toml), the target's report rate and the log stem are
@@ -35,7 +36,9 @@ def run_demo(duration_s: float, speed: float, log_dir: Path, verbose: bool,
     built-in vehicle, e.g. configs/mock_px4sih.toml for the PX4 SIH-like one).  ``link``: a
     profile of configs/links (or a .toml path); the flight then goes through a ``companion
     link-emulator`` child between the mock and the companion (:func:`_start_link`), seeded with
-    ``seed``, and the summary gains its counts under ``link_emulator``.
+    ``seed``, and the summary gains its counts under ``link_emulator``.  ``transport``: the
+    onboard link, ``udp`` (as PX4 SITL), ``serial`` (a pseudo-terminal pair, as a TELEM2 cable)
+    or ``tcp`` (the mock serves TCP); the emulator relays UDP only.
     """
     from sitl_mock.launch import start_mock
 
@@ -45,10 +48,16 @@ def run_demo(duration_s: float, speed: float, log_dir: Path, verbose: bool,
     stem = stem or "demo-" + time.strftime("%Y%m%d-%H%M%S", time.gmtime())
     log_dir.mkdir(parents=True, exist_ok=True)
     truth = log_dir / f"{stem}.truth.jsonl"
+    if transport not in DEMO_TRANSPORTS:
+        raise ValueError(f"--transport must be one of {', '.join(DEMO_TRANSPORTS)}, "
+                         f"got {transport!r}")
+    if link is not None and transport != "udp":
+        raise ValueError("--link (the radio emulator) relays UDP: use it with --transport udp")
     mock_args = ("--config", str(mock_config)) if mock_config is not None else ()
     link_ports = _link_ports() if link is not None else None
     if link_ports is not None:  # the mock sends to the emulator, not to the companion
         mock_args += ("--onboard-remote", f"127.0.0.1:{link_ports[0]}")
+    mock_args += DEMO_TRANSPORTS[transport]
     mock = start_mock("--speed", f"{speed:g}", "--seed", str(seed), "--truth", str(truth),
                       "--target-rate", f"{target_rate_hz:g}", "--target-noise", f"{TARGET_NOISE_M:g}",
                       *mock_args)
@@ -58,7 +67,10 @@ def run_demo(duration_s: float, speed: float, log_dir: Path, verbose: bool,
         if link is not None and link_ports is not None:
             emulator = _start_link(link, mock.onboard_port, link_ports, seed)
             companion_port = link_ports[1]
-        req = RunRequest(f"udpin:127.0.0.1:{companion_port}", cfg,
+        url = {"udp": lambda: f"udpin://127.0.0.1:{companion_port}",
+               "serial": lambda: f"serial://{mock.ready['onboard_serial']}:921600",
+               "tcp": lambda: "tcp://{}:{}".format(*mock.ready["onboard_tcp"])}[transport]()
+        req = RunRequest(url, cfg,
                          FlightOptions(duration_s=duration_s, settle_s=cfg.simulation.settle_s),
                          log_dir, verbose=verbose, log_stem=stem)
         summary, ok = run_flight(req)
