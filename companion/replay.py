@@ -8,7 +8,11 @@ recorder's ``.jsonl`` sidecar beside it and, for a flight against the mock, its
   (and the mock's true disturbance m*d) plus ``summary.md`` embedding them. A figure whose
   data is absent is skipped and the summary says so.
 * ``--to URL --speed N``: every recorded frame sent as one UDP datagram, with the recorded
-  timing divided by N, so QGroundControl or MAVProxy can watch the flight again.
+  timing divided by N, so QGroundControl or MAVProxy can watch the flight again. Frames that
+  would make a vehicle act (commands, setpoints, mode, parameter and mission writes: see
+  :data:`COMMAND_MESSAGES`) are held back unless ``--allow-commands``: aimed at an
+  autopilot port by mistake, a replay re-sent the recorded arm and OFFBOARD commands and the
+  vehicle took off (issue 14 item 3).
 * ``--verify``: recorded SET_ATTITUDE_TARGET instants and values against those re-computed by
   a pluggable ``rerun(inputs)``; see :mod:`companion.replay_verify` (re-exported here).
 
@@ -46,6 +50,7 @@ from companion.replay_verify import (
 from companion.tlog import (
     Sidecar,
     TlogScan,
+    message_name,
     read_sidecar,
     resolve_tlog,
     scan_tlog,
@@ -54,8 +59,8 @@ from companion.tlog import (
 
 __all__ = [
     "FlightInputs", "Mismatch", "ReplayFigures", "Rerun", "Setpoint", "VerifyResult",
-    "add_replay_parser", "cmd_replay", "compare_setpoints", "default_rerun", "find_truth",
-    "load_inputs", "restream", "udp_target", "verify", "wire_setpoints", "write_replay",
+    "COMMAND_MESSAGES", "add_replay_parser", "cmd_replay", "command_mask", "compare_setpoints",
+    "default_rerun", "find_truth", "load_inputs", "restream", "udp_target", "verify", "wire_setpoints", "write_replay",
 ]
 
 # Names the step signals may carry (the recorder stores whatever the flight loop passes).
@@ -276,6 +281,43 @@ def _summary_md(tlog: Path, rep: dict[str, Any], cols: dict[str, Any], t_s: np.n
 
 
 # ---------------------------------------------------------------- re-stream
+# Messages that ask a vehicle to do something; replay --to holds them back unless told otherwise.
+# SET_* (SET_MODE, SET_ATTITUDE_TARGET, SET_POSITION_TARGET_*, SET_HOME_POSITION, ...) and
+# COMMAND_* except COMMAND_ACK (an answer) are matched by prefix; the rest by name.
+COMMAND_PREFIXES = ("SET_", "COMMAND_")
+COMMAND_MESSAGES = frozenset({
+    "PARAM_SET", "PARAM_EXT_SET", "PARAM_MAP_RC",  # parameter writes
+    "MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_CLEAR_ALL",
+    "MISSION_SET_CURRENT", "MISSION_WRITE_PARTIAL_LIST",  # mission upload / change
+    "MANUAL_CONTROL", "MANUAL_SETPOINT", "RC_CHANNELS_OVERRIDE",  # stick input
+    "REQUEST_DATA_STREAM", "GPS_INJECT_DATA", "LOG_ERASE", "FILE_TRANSFER_PROTOCOL",
+})
+NOT_COMMANDS = frozenset({"COMMAND_ACK"})
+
+
+def is_command_message(name: str) -> bool:
+    """True for a MAVLink message name that makes a receiving vehicle act."""
+    if name in NOT_COMMANDS:
+        return False
+    return name.startswith(COMMAND_PREFIXES) or name in COMMAND_MESSAGES
+
+
+def command_mask(scan: TlogScan) -> np.ndarray:
+    """Boolean mask of shape (n_frames,): True for frames :func:`is_command_message` holds back."""
+    ids = np.unique(scan.msgid)
+    bad = [int(i) for i in ids if is_command_message(message_name(int(i)))]
+    return np.isin(scan.msgid, bad)
+
+
+def _held_back_note(scan: TlogScan, held: np.ndarray) -> str:
+    """One line: how many frames were held back, by message, and how to send them."""
+    names, counts = np.unique(scan.msgid[held], return_counts=True)
+    order = np.argsort(-counts, kind="stable")
+    parts = ", ".join(f"{message_name(int(names[k]))} {int(counts[k])}" for k in order)
+    return (f"replay: held back {int(held.sum())} command/setpoint frames ({parts}); "
+            "--allow-commands sends them too")
+
+
 def restream(frames: Sequence[tuple[int, bytes]], send: Callable[[bytes], object], *,
              speed: float = 1.0, clock: Callable[[], float] = time.monotonic,
              sleep: Callable[[float], object] = time.sleep) -> int:
@@ -323,6 +365,10 @@ def add_replay_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--truth", type=Path, help="the mock's truth file (default: *truth*.jsonl beside)")
     p.add_argument("--to", metavar="URL", help="re-stream onto udp:HOST:PORT / udpout:HOST:PORT")
     p.add_argument("--speed", type=float, default=1.0, help="time scale of --to (2: twice as fast)")
+    p.add_argument("--allow-commands", action="store_true",
+                   help="with --to: also send the recorded commands, setpoints and mode changes "
+                   "(COMMAND_LONG/INT, SET_*, PARAM_SET, ...), which a vehicle would obey; "
+                   "held back by default")
     p.add_argument("--verify", action="store_true", help="re-run the inputs, compare setpoints")
     p.set_defaults(func=cmd_replay)
     return p  # type: ignore[no-any-return]
@@ -346,7 +392,11 @@ def cmd_replay(args: argparse.Namespace, *, rerun: Rerun | None = None) -> int:
                 print(f"replay: skipped {s}")
         if args.to:
             addr = udp_target(args.to)
-            frames = [(int(scan.t_us[i]), scan.frame(i)) for i in range(scan.n_frames)]
+            held = (np.zeros(scan.n_frames, dtype=bool) if args.allow_commands
+                    else command_mask(scan))
+            if held.any():
+                print(_held_back_note(scan, held))
+            frames = [(int(scan.t_us[i]), scan.frame(i)) for i in np.flatnonzero(~held)]
             family = socket.AF_INET6 if ":" in addr[0] else socket.AF_INET
             with socket.socket(family, socket.SOCK_DGRAM) as sock:
                 n = restream(frames, lambda b: sock.sendto(b, addr), speed=args.speed)

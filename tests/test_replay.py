@@ -23,7 +23,9 @@ from companion.replay import (
     FlightInputs,
     Setpoint,
     add_replay_parser,
+    command_mask,
     compare_setpoints,
+    is_command_message,
     restream,
     udp_target,
     verify,
@@ -158,16 +160,31 @@ def test_udp_target(url: str, ok: bool) -> None:
             udp_target(url)
 
 
-def test_restream_is_received_in_full_by_pymavlink(tmp_path: Path) -> None:
+@pytest.mark.parametrize("name, command", [
+    ("COMMAND_LONG", True), ("COMMAND_INT", True), ("SET_MODE", True), ("SET_ATTITUDE_TARGET", True),
+    ("SET_POSITION_TARGET_LOCAL_NED", True), ("PARAM_SET", True), ("MISSION_ITEM_INT", True),
+    ("RC_CHANNELS_OVERRIDE", True), ("COMMAND_ACK", False), ("HEARTBEAT", False),
+    ("LOCAL_POSITION_NED", False), ("FOLLOW_TARGET", False), ("PARAM_VALUE", False)])
+def test_which_messages_replay_holds_back(name: str, command: bool) -> None:
+    assert is_command_message(name) is command
+
+
+@pytest.mark.parametrize("allow", [True, False], ids=["allow-commands", "default"])
+def test_restream_is_received_in_full_by_pymavlink(tmp_path: Path, allow: bool) -> None:
+    """Every frame with --allow-commands; without it all but the setpoints (held back)."""
     tlog = _flight(tmp_path, seconds=2.0)
-    expected = [bytes(scan_tlog(tlog).frame(i)) for i in range(scan_tlog(tlog).n_frames)]
+    scan = scan_tlog(tlog)
+    keep = np.ones(scan.n_frames, dtype=bool) if allow else ~command_mask(scan)
+    expected = [bytes(scan.frame(i)) for i in np.flatnonzero(keep)]
+    assert allow or 0 < len(expected) < scan.n_frames
     mavutil.set_dialect("ardupilotmega")
     listener = mavutil.mavlink_connection("udpin:127.0.0.1:0")
     port = listener.port.getsockname()[1]
     got: list[bytes] = []
     try:
         sender = threading.Thread(target=_cli, args=(["replay", str(tlog), "--to",
-                                                      f"udpout:127.0.0.1:{port}", "--speed", "8"],))
+                                                      f"udpout:127.0.0.1:{port}", "--speed", "8",
+                                                      *(["--allow-commands"] if allow else [])],))
         sender.start()
         while len(got) < len(expected):
             msg = listener.recv_match(blocking=True, timeout=5)
