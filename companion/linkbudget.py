@@ -29,8 +29,10 @@ from companion.tlog import (
     MSGID_SET_ATTITUDE_TARGET,
     Sidecar,
     TlogScan,
+    choose_tlog,
     message_name,
     read_sidecar,
+    require_frames,
     resolve_tlog,
     scan_tlog,
     sidecar_path_for,
@@ -53,8 +55,9 @@ def _f(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
-def _directions(scan: TlogScan, side: Sidecar | None) -> tuple[np.ndarray, str, list[str]]:
-    """Boolean uplink mask of shape (n,), how it was decided, and warnings."""
+def directions(scan: TlogScan, side: Sidecar | None) -> tuple[np.ndarray, str, list[str]]:
+    """Boolean uplink mask of shape (n,), how it was decided (``sidecar`` / ``source_ids``),
+    and warnings (e.g. a sidecar shorter than its tlog)."""
     warnings: list[str] = []
     n = scan.n_frames
     if side is not None and side.tx:
@@ -65,6 +68,19 @@ def _directions(scan: TlogScan, side: Sidecar | None) -> tuple[np.ndarray, str, 
         if inside.all() and agree.all():
             up = np.zeros(n, dtype=bool)
             up[idx] = True
+            # frames from the companion's own ids that the sidecar does not tag: the sidecar
+            # was cut short (or lost records), so they are uplink all the same, and said so
+            src = scan.sysid * 256 + scan.compid
+            ours = np.unique(src[idx])
+            untagged = np.isin(src, ours) & ~up
+            if untagged.any():
+                after = int((np.flatnonzero(untagged) > idx.max()).sum()) if idx.size else 0
+                ids = ", ".join(f"{int(s) // 256}/{int(s) % 256}" for s in ours)
+                warnings.append(
+                    f"sidecar {side.path.name} ends before the tlog: {int(untagged.sum())} frames "
+                    f"from the companion ({ids}) are not in it, {after} of them after its last "
+                    "tx record")
+                up |= untagged
             return up, "sidecar", warnings
         warnings.append(
             f"sidecar {side.path.name} does not match the tlog "
@@ -162,7 +178,7 @@ def analyse(scan: TlogScan, side: Sidecar | None = None,
     if time_base not in ("auto", "tlog", "vehicle"):
         raise ValueError(f"bad time base {time_base!r}: expected auto, tlog or vehicle")
     radios = dict(DEFAULT_RADIOS_B_S if radios_b_s is None else radios_b_s)
-    up, direction_source, warnings = _directions(scan, side)
+    up, direction_source, warnings = directions(scan, side)
     n = scan.n_frames
     t_us = scan.t_us
     scale = autopilot_time_scale(scan) if time_base != "tlog" else None
@@ -283,7 +299,7 @@ def analyse(scan: TlogScan, side: Sidecar | None = None,
 
 def setpoint_indices(scan: TlogScan, side: Sidecar | None = None) -> np.ndarray:
     """Frame indices (shape (k,), in tlog order) of the companion's SET_ATTITUDE_TARGET."""
-    up, _, _ = _directions(scan, side)
+    up, _, _ = directions(scan, side)
     return np.flatnonzero(up & (scan.msgid == MSGID_SET_ATTITUDE_TARGET))
 
 
@@ -298,10 +314,12 @@ def report(tlog_path: str | Path, *, sidecar: str | Path | None = None,
     """Scan ``tlog_path`` (sidecar found beside it unless given) and return the report dict.
 
     With ``out_dir`` the interval figures (Figs 8/15 style) and ``link_budget.json`` are
-    written there and listed under ``files``. Raises ValueError on unreadable input.
+    written there and listed under ``files``. Raises ValueError on unreadable input, and on
+    a file with no valid record (empty, or not a tlog): a report of zeros would say nothing.
     """
     tlog = resolve_tlog(tlog_path)
     scan = scan_tlog(tlog)
+    require_frames(scan, tlog)
     side_p = Path(sidecar) if sidecar is not None else sidecar_path_for(tlog)
     side = (read_sidecar(side_p, frozenset({"tx", "event"}), frozenset({"flight_setpoint"}))
             if side_p is not None else None)
@@ -476,7 +494,10 @@ def cmd_linkbudget(args: argparse.Namespace) -> int:
     try:
         radios = dict(DEFAULT_RADIOS_B_S)
         radios.update(parse_radio(r) for r in args.radio)
-        rep = report(args.flight, sidecar=args.sidecar, radios_b_s=radios, out_dir=args.out,
+        choice = choose_tlog(args.flight)
+        if choice.note:
+            print(f"companion link-budget: {choice.note}", file=sys.stderr)
+        rep = report(choice.path, sidecar=args.sidecar, radios_b_s=radios, out_dir=args.out,
                      time_base=getattr(args, "time_base", "auto"))
     except ValueError as exc:
         print(f"companion link-budget: error: {exc}", file=sys.stderr)

@@ -50,9 +50,10 @@ from companion.replay_verify import (
 from companion.tlog import (
     Sidecar,
     TlogScan,
+    choose_tlog,
     message_name,
     read_sidecar,
-    resolve_tlog,
+    require_frames,
     scan_tlog,
     sidecar_path_for,
 )
@@ -379,8 +380,12 @@ def cmd_replay(args: argparse.Namespace, *, rerun: Rerun | None = None) -> int:
     try:
         if not (args.out or args.to or args.verify):
             raise ValueError("nothing to do: give --out DIR, --to URL and/or --verify")
-        tlog = resolve_tlog(args.flight)
+        choice = choose_tlog(args.flight)
+        if choice.note:
+            print(f"replay: {choice.note}", file=sys.stderr)
+        tlog = choice.path
         scan = scan_tlog(tlog)
+        require_frames(scan, tlog)
         code = 0
         if args.out:
             truth = args.truth if args.truth is not None else find_truth(tlog)

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from companion.linkbudget import setpoint_indices
+from companion.linkbudget import directions, setpoint_indices
 from companion.tlog import (
     Sidecar,
     TlogScan,
@@ -66,6 +66,7 @@ class FlightInputs:
     wire: tuple[Setpoint, ...]
     steps: tuple[dict[str, Any], ...]
     others: tuple[dict[str, Any], ...]
+    sidecar_short: str | None = None  # why the sidecar does not cover the whole tlog, if so
 
 
 @dataclass(frozen=True, slots=True)
@@ -89,9 +90,10 @@ class VerifyResult:
     n_mismatches: int
     max_abs_delta: float
     mismatches: tuple[Mismatch, ...] = field(default=())  # the first ones, for the report
+    notes: tuple[str, ...] = ()  # why it cannot be OK beyond the mismatches (truncated sidecar)
 
     def describe(self) -> str:
-        """One line when OK; else a headline and one line per reported mismatch."""
+        """One line when OK; else a headline, the notes and one line per reported mismatch."""
         if self.ok:
             return (f"verify: OK, {self.n_recorded} setpoints reproduced "
                     f"(max |delta| {self.max_abs_delta:.3g})")
@@ -102,7 +104,7 @@ class VerifyResult:
                 + f": {m.field} recorded {m.recorded!r} "
                 f"recomputed {m.recomputed!r}" + (f" (delta {m.delta:.3g})" if m.delta is not None else "")
                 for m in self.mismatches]
-        return "\n".join([head, *rows])
+        return "\n".join([head, *(f"  {n}" for n in self.notes), *rows])
 
 
 Rerun = Callable[[FlightInputs], Sequence[Any]]  # -> Setpoint-like objects, in order
@@ -175,10 +177,14 @@ def load_inputs(flight: str | Path) -> FlightInputs:
 
     inputs = tuple(r for r in others if kind(r) in ("flight_input", "input"))
     decided = tuple(s for r in others if kind(r) == "flight_setpoint" and (s := _decided(r)) is not None)
+    scan = scan_tlog(tlog)
+    short = next((w for w in directions(scan, side)[2] if "ends before the tlog" in w), None) \
+        if side is not None else None
     return FlightInputs(tlog, side_p, inputs, decided,
-                        tuple(wire_setpoints(scan_tlog(tlog), side)),
+                        tuple(wire_setpoints(scan, side)),
                         side.steps if side is not None else (),
-                        tuple(r for r in others if kind(r) not in ("flight_input", "input", "flight_setpoint")))
+                        tuple(r for r in others if kind(r) not in ("flight_input", "input", "flight_setpoint")),
+                        short)
 
 
 def default_rerun(inputs: FlightInputs) -> Sequence[Any]:
@@ -198,7 +204,9 @@ def verify(flight: str | Path, rerun: Rerun | None = None, *, tol: float = 1e-9)
     Two checks, merged: (1) ``rerun(inputs)`` against the sidecar's decided setpoints
     (instants and values to ``tol``; against the tlog's frames, as float32 and without
     instants, when the sidecar has none); (2) the tlog's frames against the decided setpoints
-    (float32, as sent), so an altered tlog or an altered sidecar both fail.
+    (float32, as sent), so an altered tlog or an altered sidecar both fail; and a sidecar
+    that ends before its tlog (frames from the companion it does not tag) never passes, since
+    the setpoints past its end were checked against nothing.
     """
     inputs = load_inputs(flight)
     recomputed = list((rerun or default_rerun)(inputs))
@@ -210,6 +218,7 @@ def verify(flight: str | Path, rerun: Rerun | None = None, *, tol: float = 1e-9)
         res = compare_setpoints(inputs.wire, recomputed, tol=tol, compare_time=False, as_float32=True)
         wire = VerifyResult(True, 0, 0, 0, 0.0)
     found = res.mismatches + wire.mismatches
-    return VerifyResult(res.ok and wire.ok, res.n_recorded, res.n_recomputed,
+    notes = (inputs.sidecar_short,) if inputs.sidecar_short else ()
+    return VerifyResult(res.ok and wire.ok and not notes, res.n_recorded, res.n_recomputed,
                         res.n_mismatches + wire.n_mismatches, max(res.max_abs_delta, wire.max_abs_delta),
-                        found[:20])
+                        found[:20], notes)

@@ -407,17 +407,69 @@ def read_sidecar(path: str | Path, kinds: frozenset[str] | None = None,
     return Sidecar(p, tx, tuple(steps), tuple(others), bad)
 
 
-def resolve_tlog(flight: str | Path) -> Path:
-    """FLIGHT as given on the command line: a ``.tlog`` file, or a directory holding one.
+_PROBE_BYTES = 64 * 1024  # how much of a candidate tlog is scanned to see it holds records
 
-    A directory with several tlogs resolves to the newest; ValueError (one line) otherwise.
+
+def require_frames(scan: TlogScan, path: str | Path) -> None:
+    """Raise ValueError (one line) when ``scan`` holds no valid record: an empty file, or not a tlog."""
+    if scan.n_frames:
+        return
+    if not scan.data:
+        raise ValueError(f"{path} is empty (0 bytes): no flight recorded in it")
+    raise ValueError(f"{path} is not a tlog: no valid record (8-byte UNIX microsecond stamp + "
+                     f"MAVLink frame) in its {len(scan.data)} bytes")
+
+
+def tlog_problem(path: Path) -> str | None:
+    """Why ``path`` is no usable tlog (``"empty"``, ``"not a tlog"``, unreadable), or None.
+
+    Only the first 64 KiB are scanned: enough to find records in any real tlog.
+    """
+    try:
+        with path.open("rb") as fh:
+            head = fh.read(_PROBE_BYTES)
+    except OSError as exc:
+        return f"unreadable ({exc.strerror or exc})"
+    if not head:
+        return "empty"
+    return None if scan_bytes(head).n_frames else "not a tlog"
+
+
+@dataclass(frozen=True, slots=True)
+class TlogChoice:
+    """The tlog FLIGHT names, and for a directory a line saying which file was chosen and why."""
+
+    path: Path
+    note: str | None = None
+
+
+def choose_tlog(flight: str | Path) -> TlogChoice:
+    """FLIGHT as given on the command line: a ``.tlog`` file, or a directory holding some.
+
+    A directory resolves to its newest *usable* tlog: empty files (a failed connect used to
+    leave one) and files without a valid record are skipped, and the note names the choice and
+    the skipped files. ValueError (one line) when there is none.
     """
     p = Path(flight)
     if p.is_dir():
-        tlogs = sorted(p.glob("*.tlog"), key=lambda q: (q.stat().st_mtime, q.name))
+        tlogs = sorted(p.glob("*.tlog"), key=lambda q: (q.stat().st_mtime, q.name), reverse=True)
         if not tlogs:
             raise ValueError(f"no .tlog in directory {p}")
-        return tlogs[-1]
+        skipped: list[str] = []
+        for cand in tlogs:
+            why = tlog_problem(cand)
+            if why is None:
+                note = f"{p}: using {cand.name} (newest usable of {len(tlogs)} .tlog files)"
+                if skipped:
+                    note += "; skipped " + ", ".join(skipped)
+                return TlogChoice(cand, note)
+            skipped.append(f"{cand.name} ({why})")
+        raise ValueError(f"no usable .tlog in directory {p}: " + ", ".join(skipped))
     if not p.exists():
         raise ValueError(f"no such tlog: {p}")
-    return p
+    return TlogChoice(p)
+
+
+def resolve_tlog(flight: str | Path) -> Path:
+    """The path of :func:`choose_tlog` (the note is for commands that print it)."""
+    return choose_tlog(flight).path

@@ -194,13 +194,15 @@ def test_damaged_tlog_is_reported_not_a_crash(tmp_path: Path, damage: str) -> No
         "noise": np.random.default_rng(1).integers(0, 256, 3000, dtype=np.uint8).tobytes(),
     }[damage]
     tlog.write_bytes(bad)
+    if damage == "noise":  # not a single valid record: one-line error, not a report of zeros
+        with pytest.raises(ValueError, match="is not a tlog"):
+            report(tlog)
+        return
     rep = report(tlog)
     assert rep["defects"]["count"] >= 1
     if damage == "tail":
         assert rep["defects"]["items"][-1]["kind"] == "truncated_tail"
         assert rep["frames"] == good - 1
-    elif damage == "noise":
-        assert rep["frames"] <= 1
     else:
         assert good - 2 <= rep["frames"] <= good  # the damaged record(s) only
 
@@ -259,6 +261,50 @@ def test_cli_bad_input_is_one_line_error(tmp_path: Path, capsys: pytest.CaptureF
                      for a in argv])
     err = capsys.readouterr().err
     assert code == 2 and message in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("content, message", [
+    (b"", "is empty (0 bytes)"),
+    (b"hello, this is no tlog\n" * 50, "is not a tlog"),
+    (b"\xfd\x09\x00\x00\x00\x01\x01\x00\x00\x00" * 40, "is not a tlog"),
+], ids=["empty", "text", "mavlink-like-bytes"])
+def test_cli_empty_or_non_tlog_file_exits_non_zero_with_one_line(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], content: bytes, message: str) -> None:
+    tlog = tmp_path / "f.tlog"
+    tlog.write_bytes(content)
+    assert _run_cli(["link-budget", str(tlog)]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and message in captured.err
+    assert len(captured.err.strip().splitlines()) == 1
+
+
+def _dir_with_a_good_tlog_under_newer_bad_ones(tmp_path: Path) -> Path:
+    """good.tlog (oldest), then an empty one (a failed connect) and a text file, both newer."""
+    _mixed_flight(tmp_path / "good.tlog")
+    (tmp_path / "failed-connect.tlog").write_bytes(b"")
+    (tmp_path / "notes.tlog").write_text("not a tlog at all\n")
+    for k, name in enumerate(("good.tlog", "notes.tlog", "failed-connect.tlog")):
+        os.utime(tmp_path / name, (T0_S + k, T0_S + k))
+    return tmp_path
+
+
+def test_directory_skips_empty_and_invalid_tlogs_and_says_which_it_chose(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    flight_dir = _dir_with_a_good_tlog_under_newer_bad_ones(tmp_path)
+    assert _run_cli(["link-budget", str(flight_dir), "--json"]) == 0
+    captured = capsys.readouterr()
+    rep = json.loads(captured.out)
+    assert Path(rep["tlog"]).name == "good.tlog" and rep["setpoints"]["count"] > 0
+    assert "using good.tlog" in captured.err
+    assert "failed-connect.tlog (empty)" in captured.err and "notes.tlog (not a tlog)" in captured.err
+
+
+def test_directory_without_a_usable_tlog_is_one_line_error(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "a.tlog").write_bytes(b"")
+    assert _run_cli(["link-budget", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "no usable .tlog" in err and "a.tlog (empty)" in err and len(err.strip().splitlines()) == 1
 
 
 def test_print_summary_prints_the_table(tmp_path: Path) -> None:

@@ -260,6 +260,48 @@ def test_verify_of_a_recording_without_its_flight_config_says_so(
     assert "no flight_start record" in err and len(err.strip().splitlines()) == 1
 
 
+def test_verify_of_a_directory_skips_an_empty_newer_tlog(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A failed connect used to leave an empty tlog; the newest file then verified 'OK, 0'."""
+    tlog = _flight(tmp_path, truth=False)
+    empty = tmp_path / "later.tlog"
+    empty.write_bytes(b"")
+    os.utime(tlog, (T0_S, T0_S))
+    os.utime(empty, (T0_S + 60, T0_S + 60))
+    assert _cli(["replay", str(tmp_path), "--verify"], rerun=fake_rerun) == 0
+    captured = capsys.readouterr()
+    assert "using flight.tlog" in captured.err and "later.tlog (empty)" in captured.err
+    assert "verify: OK" in captured.out and "OK, 0 setpoints" not in captured.out
+
+
+def test_replay_of_an_empty_tlog_is_one_line_error(tmp_path: Path,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    empty = tmp_path / "f.tlog"
+    empty.write_bytes(b"")
+    assert _cli(["replay", str(empty), "--verify"], rerun=fake_rerun) == 2
+    err = capsys.readouterr().err
+    assert "is empty" in err and len(err.strip().splitlines()) == 1
+
+
+def _cut_after_a_step(sidecar: Path, fraction: float) -> None:
+    """Keep the sidecar's lines up to the step record nearest ``fraction`` of the file."""
+    lines = sidecar.read_text().splitlines(keepends=True)
+    steps = [i for i, line in enumerate(lines) if line.startswith('{"k":"step"')]
+    cut = steps[int(fraction * len(steps))] + 1
+    sidecar.write_text("".join(lines[:cut]))
+
+
+@pytest.mark.parametrize("fraction", [0.1, 0.5, 0.9])
+def test_verify_fails_when_the_sidecar_is_shorter_than_the_tlog(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], fraction: float) -> None:
+    tlog = _flight(tmp_path, truth=False)
+    _cut_after_a_step(tlog.with_suffix(".jsonl"), fraction)
+    res = verify(tlog, fake_rerun)
+    assert not res.ok and "flight.jsonl ends before the tlog" in res.describe()
+    assert _cli(["replay", str(tlog), "--verify"], rerun=fake_rerun) == 1
+    assert "MISMATCH" in capsys.readouterr().out
+
+
 @pytest.mark.parametrize("argv, message", [
     (["replay", "{dir}/none.tlog", "--out", "{dir}/o"], "no such tlog"),
     (["replay", "{tlog}"], "nothing to do"),
