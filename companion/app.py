@@ -404,6 +404,7 @@ async def _run_async(req: RunRequest) -> tuple[dict[str, Any], bool]:
                               connect_timeout_s=fl.connect_timeout_s, reference_link=ref_link,
                               say=say, hard_timeout_s=hard, signing_clock=clock)
         except NoAutopilotError as exc:
+            recorder.discard_if_nothing_heard()  # no empty log after a failed connect
             raise RunError(str(exc) + _signing_hint(session, req)) from None
         finally:
             recorder.close()

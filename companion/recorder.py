@@ -14,6 +14,9 @@ Why this shape:
   the record being written. No fsync: surviving a power cut is not the goal.
 * A write error (full disk, yanked card) is logged once, stops recording and never
   raises into the flight loop; the vehicle must not depend on the logger.
+* A run that never heard the autopilot (failed connect) leaves nothing behind:
+  :meth:`FlightRecorder.discard_if_nothing_heard` removes the files this recorder created
+  (an empty tlog after each failed connect was all a user found, and replay picked it).
 """
 
 from __future__ import annotations
@@ -70,6 +73,7 @@ class FlightRecorder:
         clock: Callable[[], float] = time.time,
         tlog_path: Path | None = None,
         sidecar_path: Path | None = None,
+        created: tuple[Path, ...] = (),
     ) -> None:
         self._tlog = tlog
         self._sidecar = sidecar
@@ -77,7 +81,9 @@ class FlightRecorder:
         self.tlog_path = tlog_path
         self.sidecar_path = sidecar_path
         self.error: str | None = None
+        self._created = created  # files and directories this recorder made, deepest last
         self.frames_written = 0
+        self.rx_frames_written = 0
         self.records_written = 0
         self.records_dropped = 0
 
@@ -105,6 +111,8 @@ class FlightRecorder:
         if not self._write(self._tlog, stamp + bytes(frame)):
             return
         self.frames_written += 1
+        if direction == "rx":
+            self.rx_frames_written += 1
         if direction == "tx":
             msgid = frame[7] | (frame[8] << 8) | (frame[9] << 16) if len(frame) >= 10 else -1
             seq = frame[4] if len(frame) >= 5 else -1
@@ -135,6 +143,26 @@ class FlightRecorder:
                 f.close()
             except OSError as exc:  # pragma: no cover - depends on the OS
                 logger.warning("flight recorder: error closing log: %s", exc)
+
+    def discard_if_nothing_heard(self) -> bool:
+        """Close; if no frame was received, remove what this recorder created. True if removed.
+
+        For a run that failed before hearing anything: its log holds our own heartbeats and
+        the configuration, nothing to analyse. Files that existed before (appended to) and
+        directories that are not empty are left alone.
+        """
+        self.close()
+        if self.rx_frames_written:
+            return False
+        for path in reversed(self._created):  # files first, then the directories they were in
+            try:
+                if path.is_dir():
+                    path.rmdir()
+                else:
+                    path.unlink(missing_ok=True)
+            except OSError:  # not empty, or already gone
+                pass
+        return True
 
     def __enter__(self) -> FlightRecorder:
         return self
@@ -189,15 +217,20 @@ def open_recorder(
     """
     tlog_p = Path(tlog_path)
     side_p = Path(sidecar_path) if sidecar_path is not None else tlog_p.with_suffix(".jsonl")
-    tlog_p.parent.mkdir(parents=True, exist_ok=True)
-    side_p.parent.mkdir(parents=True, exist_ok=True)
+    created: list[Path] = []
+    for parent in (tlog_p.parent, side_p.parent):
+        missing = [d for d in (parent, *parent.parents) if not d.exists()]
+        parent.mkdir(parents=True, exist_ok=True)
+        created += [d for d in reversed(missing) if d not in created]  # outermost first
+    created += [f for f in (tlog_p, side_p) if not f.exists()]
     tlog = open(tlog_p, "ab", buffering=0)
     try:
         sidecar = open(side_p, "ab", buffering=0)
     except OSError:
         tlog.close()
         raise
-    return FlightRecorder(tlog, sidecar, clock=clock, tlog_path=tlog_p, sidecar_path=side_p)
+    return FlightRecorder(tlog, sidecar, clock=clock, tlog_path=tlog_p, sidecar_path=side_p,
+                          created=tuple(created))
 
 
 def open_recorder_in(

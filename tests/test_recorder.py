@@ -181,3 +181,44 @@ def test_kill_9_loses_at_most_the_last_record(tmp_path: Path) -> None:
             assert k == len(lines) - 1  # only the very last line may be cut
     steps = [p for p in parsed if p["k"] == "step"]
     assert steps[acknowledged]["signals"]["i"] == acknowledged
+
+
+def test_a_run_that_heard_nothing_leaves_no_files(tmp_path: Path) -> None:
+    """A failed connect: only our heartbeats and the config were written; nothing remains."""
+    rec = open_recorder_in(tmp_path / "flights" / "new", stem="run")
+    rec.record_event("flight_start", config={"a": 1})
+    rec.record_frame(_frames()[1], "tx", cause="heartbeat")
+    assert rec.discard_if_nothing_heard()
+    assert not (tmp_path / "flights").exists()
+
+
+def test_a_run_that_heard_the_autopilot_keeps_its_log(tmp_path: Path) -> None:
+    rec = open_recorder_in(tmp_path, stem="run")
+    rec.record_frame(_frames()[0], "rx")
+    assert not rec.discard_if_nothing_heard()
+    assert (tmp_path / "run.tlog").stat().st_size > 0 and (tmp_path / "run.jsonl").exists()
+
+
+def test_discard_leaves_files_and_folders_that_were_there_before(tmp_path: Path) -> None:
+    old = tmp_path / "old.tlog"
+    old.write_bytes(b"x" * 30)
+    (tmp_path / "keep.txt").write_text("mine")
+    rec = open_recorder(old)
+    assert rec.discard_if_nothing_heard()
+    assert old.read_bytes() == b"x" * 30 and not (tmp_path / "old.jsonl").exists()
+    assert (tmp_path / "keep.txt").exists()
+
+
+@pytest.mark.parametrize("argv", [["run", "--target", "udpin:127.0.0.1:14540"], ["demo"]])
+def test_the_default_log_folder_is_git_ignored(argv: list[str]) -> None:
+    """Flights must not show up in ``git status`` (issue 14 item 9)."""
+    import shutil
+
+    from companion.cli import build_parser
+
+    log_dir = build_parser().parse_args(argv).log
+    if shutil.which("git") is None or not (REPO / ".git").exists():
+        pytest.skip("not a git work tree")
+    probe = subprocess.run(["git", "-C", str(REPO), "check-ignore", "-q",
+                            str(Path(log_dir) / "flight-20260101-000000.tlog")], check=False)
+    assert probe.returncode == 0, f"{log_dir}/ is not git-ignored"

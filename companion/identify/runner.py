@@ -75,6 +75,7 @@ async def _fly(url: str, cfg: Config, plan: ExcitationPlan, log_dir: Path, verbo
                               connect_timeout_s=fl.connect_timeout_s, say=say,
                               hard_timeout_s=hard)
         except NoAutopilotError as exc:
+            recorder.discard_if_nothing_heard()  # no empty log after a failed connect
             raise RunError(str(exc)) from None
         finally:
             recorder.close()

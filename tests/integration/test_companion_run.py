@@ -118,9 +118,10 @@ def test_no_autopilot_within_the_timeout_is_a_one_line_error(tmp_path: Path) -> 
     cfg.write_text(text.replace("connect_timeout_s = 10.0", "connect_timeout_s = 1.0"))
     port = free_udp_ports(1)[0]
     proc = companion("run", "--target", f"udpin:127.0.0.1:{port}", "--config", str(cfg),
-                     "--log", str(tmp_path), "--quiet", timeout_s=60)
+                     "--log", str(tmp_path / "flights"), "--quiet", timeout_s=60)
     assert proc.returncode != 0
     assert proc.stderr.strip().count("\n") == 0 and "no autopilot heartbeat" in proc.stderr
+    assert not (tmp_path / "flights").exists()  # no empty .tlog (nor sidecar, nor folder) left
 
 
 def test_ctrl_c_in_flight_lands_and_waits_for_the_disarm(tmp_path: Path) -> None:
