@@ -9,6 +9,10 @@ Why this shape:
   frame with its cause (trigger, keep-alive, entry, heartbeat, command) and its index
   in the tlog; one ``"step"`` record per control step with the controller's signals;
   free-form ``"event"`` records.
+* Step signals are written with 6 significant digits (``STEP_SIGNIFICANT_DIGITS``; their
+  times ``t_s`` / ``dt_s`` exactly): they feed figures and summaries, and a float's full
+  17-digit ``repr`` made the step records 57 % of a demo's sidecar. Everything replay
+  ``--verify`` re-runs (``flight_input``, ``flight_setpoint`` events) is written exactly.
 * Both files are opened unbuffered and each record goes out in one ``write`` call, so
   the data is in the kernel as soon as the call returns: a ``kill -9`` loses at most
   the record being written. No fsync: surviving a power cut is not the goal.
@@ -34,26 +38,34 @@ from typing import Any, BinaryIO, Literal
 logger = logging.getLogger(__name__)
 
 TLOG_STAMP = struct.Struct(">Q")  # microseconds since the UNIX epoch, big-endian
+STEP_SIGNIFICANT_DIGITS = 6  # of a step signal's floats: 1e-6 relative, far below any figure's pixel
+EXACT_STEP_KEYS = frozenset({"t_s", "dt_s"})  # step signals written exactly (times, s)
 
 
-def _plain(value: Any) -> Any:
-    """JSON-friendly copy: arrays -> lists, non-finite floats -> None, tuples -> lists."""
+def _plain(value: Any, digits: int | None = None) -> Any:
+    """JSON-friendly copy: arrays -> lists, non-finite floats -> None, tuples -> lists.
+
+    ``digits``: round floats to that many significant digits (mapping keys in
+    ``EXACT_STEP_KEYS`` excepted); None keeps them exact.
+    """
     if isinstance(value, float):
-        return value if math.isfinite(value) else None
+        if not math.isfinite(value):
+            return None
+        return value if digits is None else float(f"{value:.{digits}g}")
     if isinstance(value, (str, int, bool)) or value is None:
         return value
     if isinstance(value, Mapping):
-        return {str(k): _plain(v) for k, v in value.items()}
+        return {str(k): _plain(v, None if k in EXACT_STEP_KEYS else digits) for k, v in value.items()}
     if hasattr(value, "_asdict"):  # NamedTuple
-        return _plain(value._asdict())
+        return _plain(value._asdict(), digits)
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return _plain(dataclasses.asdict(value))
+        return _plain(dataclasses.asdict(value), digits)
     if hasattr(value, "tolist"):  # numpy array or scalar
-        return _plain(value.tolist())
+        return _plain(value.tolist(), digits)
     if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
+        return [_plain(v, digits) for v in value]
     try:
-        return _plain(float(value))
+        return _plain(float(value), digits)
     except (TypeError, ValueError):
         return str(value)
 
@@ -125,10 +137,12 @@ class FlightRecorder:
         """One control step: ``signals`` is a mapping, NamedTuple or dataclass of values.
 
         ``t_s`` is the step's own time (e.g. vehicle time in s); the wall time is added.
+        Floats are kept to ``STEP_SIGNIFICANT_DIGITS`` (times exactly).
         """
         if self.error is not None:
             return
-        self._line({"k": "step", "t": self._clock(), "t_s": t_s, "signals": signals})
+        self._line({"k": "step", "t": self._clock(), "t_s": _plain(t_s),
+                    "signals": _plain(signals, STEP_SIGNIFICANT_DIGITS)}, plain=True)
 
     def record_event(self, kind: str, **fields: Any) -> None:
         """A free-form record (mode change, command result, warning ...)."""
@@ -171,9 +185,11 @@ class FlightRecorder:
         self.close()
 
     # -- internals
-    def _line(self, record: Mapping[str, Any]) -> None:
+    def _line(self, record: Mapping[str, Any], plain: bool = False) -> None:
+        """Write ``record`` as one JSON line (``plain``: it is JSON-friendly already)."""
         try:
-            text = json.dumps(_plain(record), separators=(",", ":"), allow_nan=False)
+            text = json.dumps(record if plain else _plain(record), separators=(",", ":"),
+                              allow_nan=False)
         except (TypeError, ValueError, RecursionError):
             self.records_dropped += 1
             return

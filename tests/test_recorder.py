@@ -222,3 +222,21 @@ def test_the_default_log_folder_is_git_ignored(argv: list[str]) -> None:
     probe = subprocess.run(["git", "-C", str(REPO), "check-ignore", "-q",
                             str(Path(log_dir) / "flight-20260101-000000.tlog")], check=False)
     assert probe.returncode == 0, f"{log_dir}/ is not git-ignored"
+
+
+def test_step_signals_are_compact_and_their_times_exact(tmp_path: Path) -> None:
+    """Step floats with 6 significant digits (figures), times as recorded (issue 14: log size)."""
+    rec = open_recorder_in(tmp_path, stem="s", clock=lambda: 1_700_000_000.123456789)
+    t_s = 12345.678901234
+    rec.record_step({"t_s": t_s, "dt_s": 0.0100000001, "p_ned_m": np.array([0.013260777108371258,
+                     -5.422763145357449e-07, -2.0]), "thrust_n": 5.953551738487337, "phase": "track",
+                     "p_pred_ned_m": None, "e": float("nan")}, t_s)
+    rec.record_event("flight_input", data={"p_ned_m": [0.013260777108371258]})
+    rec.close()
+    line, event = (tmp_path / "s.jsonl").read_text().splitlines()
+    step = json.loads(line)
+    assert step["t_s"] == t_s and step["signals"]["t_s"] == t_s and step["signals"]["dt_s"] == 0.0100000001
+    assert step["signals"]["p_ned_m"] == [0.0132608, -5.42276e-07, -2.0]
+    assert step["signals"]["thrust_n"] == 5.95355 and step["signals"]["e"] is None
+    assert '"phase":"track"' in line  # what readers grep for
+    assert json.loads(event)["data"]["p_ned_m"] == [0.013260777108371258]  # inputs stay exact
