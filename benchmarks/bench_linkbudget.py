@@ -27,8 +27,8 @@ import numpy as np
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as d
 
-from companion.linkbudget import analyse
-from companion.tlog import scan_tlog
+from companion.flightlog.linkbudget import analyse
+from companion.flightlog.tlog import scan_tlog
 
 T0_US = 1_700_000_000 * 1_000_000  # UNIX us
 

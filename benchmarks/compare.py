@@ -44,7 +44,7 @@ Metrics, the same rule for every method (autopilot time, i.e. the mock's simulat
   bytes on the wire (MAVLink 2 frame: header + payload + CRC); ``uplink_bytes_per_s`` adds every
   other frame sent in that window (heartbeats, commands); ``share_57600`` = bytes_per_s / 5760 B/s
   (a 57 600 baud serial link, 8N1).
-Frames are read back from each flight's .tlog (``companion.tlog.scan_tlog``) and put on the
+Frames are read back from each flight's .tlog (``companion.flightlog.tlog.scan_tlog``) and put on the
 autopilot's clock through its time_boot_ms; tracking start/end are the companion's ``track``
 steps (its sidecar) or the baseline's switch to the target / AUTO.LAND.
 """
@@ -71,7 +71,7 @@ if str(BENCH) not in sys.path:
 
 from companion.config import Config, load_config, replace_section  # noqa: E402
 from companion.demo import DEMO_CONFIG, TARGET_NOISE_M, TARGET_RATE_HZ  # noqa: E402
-from companion.tlog import scan_tlog  # noqa: E402
+from companion.flightlog.tlog import scan_tlog  # noqa: E402
 
 LINK_57600_B_S = 5760.0  # 57 600 baud, 10 bits per byte (8N1), B/s
 SETPOINT_MSGIDS = (82, 84)  # SET_ATTITUDE_TARGET, SET_POSITION_TARGET_LOCAL_NED

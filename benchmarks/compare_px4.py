@@ -71,8 +71,8 @@ from compare import (  # noqa: I001 - benchmarks/ on sys.path (compare.py)
 )
 
 from companion.config import Config, load_config
+from companion.flightlog.tlog import scan_tlog
 from companion.sim.reference import paper_reference
-from companion.tlog import scan_tlog
 
 PX4_CONFIG = ROOT / "configs" / "px4_sitl.toml"
 TRUTH_HZ = 50.0  # HIL_STATE_QUATERNION asked for at this rate, Hz

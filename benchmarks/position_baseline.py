@@ -18,7 +18,7 @@ Every rate and timeout is on the autopilot's clock (``time_boot_ms`` of its tele
 a mock at ``--speed N`` gets a 20 Hz stream of *its* seconds.  Every frame received and sent goes
 to a ``.tlog`` (8-byte big-endian UNIX microsecond stamp + frame, as MAVProxy writes it); a small
 ``.jsonl`` sidecar beside it lists the frames sent (``{"k":"tx", "tlog_index": i, ...}``), so
-``companion.linkbudget.report`` tells the directions apart.
+``companion.flightlog.linkbudget.report`` tells the directions apart.
 
 Run alone against a mock on free ports, or against an autopilot already running (a PX4 SITL:
 it sends to 14540 and listens on 14580), flying the builtin reference of a config::

@@ -50,12 +50,12 @@ from companion.flight import (
     is_flight_input,
     start_record,
 )
+from companion.flightlog.recorder import FlightRecorder, open_recorder_in
 from companion.io.udp import UdpLink, UdpOpenError, open_udp, parse_udp_url
 from companion.link import events as ev
 from companion.link.codec import signing_timestamp_10us
 from companion.link.session import OffboardSession, SessionConfig
 from companion.link.session_config import DEFAULT_STREAMS_US, FAST_STREAMS
-from companion.recorder import FlightRecorder, open_recorder_in
 
 TICK_S = 0.01  # session timers run at least this often (wall time), s
 MAX_BATCH = 64  # datagrams decoded together when a backlog is found

@@ -165,8 +165,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_simulate(sub)
     _add_run(sub)
     _add_demo(sub)
-    from companion.linkbudget import add_linkbudget_parser
-    from companion.replay import add_replay_parser
+    from companion.flightlog.linkbudget import add_linkbudget_parser
+    from companion.flightlog.replay import add_replay_parser
 
     add_linkbudget_parser(sub)
     add_replay_parser(sub)
@@ -320,8 +320,8 @@ def _cmd_identify(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from companion.linkbudget import cmd_linkbudget
-    from companion.replay import cmd_replay
+    from companion.flightlog.linkbudget import cmd_linkbudget
+    from companion.flightlog.replay import cmd_replay
 
     handlers = {"simulate": cmd_simulate, "run": cmd_run, "demo": cmd_demo,
                 "link-budget": cmd_linkbudget, "replay": cmd_replay, "tradeoff": cmd_tradeoff,

@@ -67,17 +67,17 @@ def run_demo(duration_s: float, speed: float, log_dir: Path, verbose: bool,
 
 
 def link_budget_hook(tlog: str | None) -> Any:
-    """The link-budget report of the tlog (issue 6), from companion/linkbudget.py if present.
+    """The link-budget report of the tlog (issue 6), from companion/flightlog/linkbudget.py if present.
 
-    HOOK: ``companion.linkbudget.report(tlog_path) -> dict`` (JSON-ready), printed by
-    ``companion.linkbudget.print_report(rep)``.  Without the module (or on its error) the demo
+    HOOK: ``companion.flightlog.linkbudget.report(tlog_path) -> dict`` (JSON-ready), printed by
+    ``companion.flightlog.linkbudget.print_report(rep)``.  Without the module (or on its error) the demo
     still works: None (or ``{"error": ...}``) here, and the CLI prints the setpoint count, bytes
     and rate it measured itself.
     """
     if tlog is None:
         return None
     try:
-        from companion import linkbudget
+        from companion.flightlog import linkbudget
     except ImportError:
         return None
     fn = getattr(linkbudget, "report", None)
@@ -94,7 +94,7 @@ def print_link_budget(summary: dict[str, Any]) -> None:
     rep = summary.get("link_budget")
     if isinstance(rep, dict) and "setpoints" in rep:
         try:
-            from companion.linkbudget import print_report
+            from companion.flightlog.linkbudget import print_report
 
             print_report(rep)
             return

@@ -6,7 +6,7 @@ same setpoints to 1e-9.  Every input the core sees is a frozen event of ``compan
 their exact value: JSON writes ``repr(float)``), :func:`decode_input` rebuilds it *without*
 re-running the constructors' normalisation (that could move a quaternion by one ulp).
 
-Sidecar layout (JSON lines written by ``companion.recorder``; see companion/app.py):
+Sidecar layout (JSON lines written by ``companion.flightlog.recorder``; see companion/app.py):
 
 * ``{"k":"event","kind":"flight_start","config":{section: {key: value}},"options":{...}}``:
   the whole configuration and the FlightOptions (``companion.flight.load_recorded_flight``).

@@ -61,7 +61,7 @@ def _base_config(args: argparse.Namespace) -> tuple[Config | None, str | None]:
     if args.target:
         return load_config(DEFAULT_BASE), str(DEFAULT_BASE.relative_to(ROOT))
     from companion.flight import load_recorded_flight
-    from companion.tlog import resolve_tlog, sidecar_path_for
+    from companion.flightlog.tlog import resolve_tlog, sidecar_path_for
 
     side = sidecar_path_for(resolve_tlog(args.flight))
     if side is None:

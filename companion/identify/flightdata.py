@@ -12,7 +12,7 @@ microsecond stamp + one raw MAVLink frame per record) holds both directions.  Fr
 * the autopilot's HEARTBEATs (armed flag, PX4 main mode) and EXTENDED_SYS_STATE
   (landed state), with their receive stamps, to tell when the setpoints were in effect.
 
-The records are found with the fast scanner of :mod:`companion.tlog` (CRC-checked, defects
+The records are found with the fast scanner of :mod:`companion.flightlog.tlog` (CRC-checked, defects
 skipped) and only the frames of those message ids are decoded (pymavlink's generated dialect,
 no socket).  The autopilot is the source (system, component) of most attitude frames.
 """
@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as _dialect
 
-from companion.tlog import resolve_tlog, scan_tlog
+from companion.flightlog.tlog import resolve_tlog, scan_tlog
 
 MSG_HEARTBEAT = 0
 MSG_ATTITUDE = 30

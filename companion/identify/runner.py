@@ -22,6 +22,7 @@ from companion.app import (
     stop_on_signals,
 )
 from companion.config import Config
+from companion.flightlog.recorder import open_recorder_in
 from companion.identify.hover import HoverGains
 from companion.identify.mission import (
     ExcitationPlan,
@@ -31,7 +32,6 @@ from companion.identify.mission import (
 )
 from companion.io.udp import UdpOpenError, open_udp, parse_udp_url
 from companion.link.session import OffboardSession
-from companion.recorder import open_recorder_in
 
 
 def fly_identification(url: str, cfg: Config, plan: ExcitationPlan, log_dir: Path,

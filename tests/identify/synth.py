@@ -60,7 +60,7 @@ def write_synthetic_tlog(path, *, delay_s: float = 0.04, tau_s: float = 0.06,
     os.environ.setdefault("MAVLINK20", "1")
     from pymavlink.dialects.v20 import common as mav
 
-    from companion.recorder import open_recorder
+    from companion.flightlog.recorder import open_recorder
 
     rng = np.random.default_rng(seed)
     g = 9.81

@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from sitl_mock.launch import ROOT, start_mock
-from tests.test_linkbudget import run_demo_or_skip
+from tests.flightlog.test_linkbudget import run_demo_or_skip
 
 pytestmark = pytest.mark.integration
 

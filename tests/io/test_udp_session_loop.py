@@ -11,6 +11,7 @@ import os
 import socket
 from pathlib import Path
 
+from companion.flightlog.recorder import open_recorder
 from companion.io.udp import open_udp
 from companion.link import events as ev
 from companion.link.codec import MavlinkCodec
@@ -18,7 +19,6 @@ from companion.link.codec import dialect as d
 from companion.link.px4 import encode_custom_mode
 from companion.link.session import OffboardSession
 from companion.link.session_config import SessionConfig
-from companion.recorder import open_recorder
 
 
 async def _fake_px4(sock: socket.socket, companion: tuple[str, int], stop: asyncio.Event) -> list:

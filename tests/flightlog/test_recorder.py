@@ -19,11 +19,11 @@ import pytest
 os.environ["MAVLINK20"] = "1"  # before mavutil is imported: read MAVLink 2 frames
 from pymavlink import mavutil
 
+from companion.flightlog.recorder import FlightRecorder, open_recorder, open_recorder_in
 from companion.link.codec import MavlinkCodec
 from companion.link.codec import dialect as d
-from companion.recorder import FlightRecorder, open_recorder, open_recorder_in
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 class Signals(NamedTuple):
@@ -89,7 +89,7 @@ def test_sidecar_tags_sent_frames_and_records_steps(tmp_path: Path) -> None:
 
 @pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full")
 def test_full_disk_logs_once_stops_and_never_raises(tmp_path: Path, caplog) -> None:
-    caplog.set_level(logging.ERROR, logger="companion.recorder")
+    caplog.set_level(logging.ERROR, logger="companion.flightlog.recorder")
     rec = open_recorder("/dev/full", tmp_path / "side.jsonl")
     for _ in range(50):
         rec.record_frame(_frames()[1], "tx", cause="trigger")
@@ -137,7 +137,7 @@ CHILD = textwrap.dedent(
     """
     import sys
     from companion.link.codec import MavlinkCodec, dialect as d
-    from companion.recorder import open_recorder
+    from companion.flightlog.recorder import open_recorder
     rec = open_recorder(sys.argv[1])
     codec = MavlinkCodec(1, 191)
     i = 0

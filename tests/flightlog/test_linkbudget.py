@@ -16,17 +16,17 @@ os.environ["MAVLINK20"] = "1"  # before mavutil is imported: read MAVLink 2 fram
 from pymavlink import mavutil
 from pymavlink.dialects.v10 import common as v1
 
-from companion.link.codec import MavlinkCodec
-from companion.link.codec import dialect as d
-from companion.linkbudget import (
+from companion.flightlog.linkbudget import (
     add_linkbudget_parser,
     analyse,
     parse_radio,
     print_summary,
     report,
 )
-from companion.recorder import open_recorder
-from companion.tlog import scan_bytes, scan_tlog
+from companion.flightlog.recorder import open_recorder
+from companion.flightlog.tlog import scan_bytes, scan_tlog
+from companion.link.codec import MavlinkCodec
+from companion.link.codec import dialect as d
 
 T0_S = 1_700_000_000.0  # UNIX s
 KEY = bytes(range(32))
@@ -328,7 +328,7 @@ def run_demo_or_skip(log_dir: Path) -> Path:
     import subprocess
     import sys
 
-    repo = Path(__file__).resolve().parents[1]
+    repo = Path(__file__).resolve().parents[2]
     env = dict(os.environ, PYTHONPATH=str(repo) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     cmd = [sys.executable, "-m", "companion", "demo"]
     if subprocess.run([*cmd, "--help"], capture_output=True, env=env, timeout=60, check=False).returncode != 0:

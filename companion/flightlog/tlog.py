@@ -333,7 +333,7 @@ def decode_set_attitude_target(frame: bytes) -> dict[str, object]:
 # ---------------------------------------------------------------- the recorder's sidecar
 @dataclass(frozen=True, slots=True)
 class Sidecar:
-    """The JSON-lines file :mod:`companion.recorder` writes beside a tlog, by record kind.
+    """The JSON-lines file :mod:`companion.flightlog.recorder` writes beside a tlog, by record kind.
 
     ``tx`` maps tlog_index -> (cause, msgid); ``bad_lines`` counts lines that are not JSON
     (a ``kill -9`` may cut the last one).

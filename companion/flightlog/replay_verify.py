@@ -24,8 +24,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from companion.linkbudget import directions, setpoint_indices
-from companion.tlog import (
+from companion.flightlog.linkbudget import directions, setpoint_indices
+from companion.flightlog.tlog import (
     Sidecar,
     TlogScan,
     decode_set_attitude_target,

@@ -14,7 +14,7 @@ recorder's ``.jsonl`` sidecar beside it and, for a flight against the mock, its
   autopilot port by mistake, a replay re-sent the recorded arm and OFFBOARD commands and the
   vehicle took off (issue 14 item 3).
 * ``--verify``: recorded SET_ATTITUDE_TARGET instants and values against those re-computed by
-  a pluggable ``rerun(inputs)``; see :mod:`companion.replay_verify` (re-exported here).
+  a pluggable ``rerun(inputs)``; see :mod:`companion.flightlog.replay_verify` (re-exported here).
 
 Only :func:`cmd_replay` touches a socket; the rest takes arrays, files and callables.
 """
@@ -34,8 +34,8 @@ from typing import Any
 
 import numpy as np
 
-from companion.linkbudget import setpoint_indices
-from companion.replay_verify import (
+from companion.flightlog.linkbudget import setpoint_indices
+from companion.flightlog.replay_verify import (
     FlightInputs,
     Mismatch,
     Rerun,
@@ -47,7 +47,7 @@ from companion.replay_verify import (
     verify,
     wire_setpoints,
 )
-from companion.tlog import (
+from companion.flightlog.tlog import (
     Sidecar,
     TlogScan,
     choose_tlog,
@@ -190,7 +190,7 @@ def write_replay(tlog: Path, out: Path, truth: Path | None = None,
     """The paper's figures of a recorded flight and ``summary.md`` into ``out``."""
     import warnings
 
-    from companion.linkbudget import analyse, decided_times_s, write_interval_figures
+    from companion.flightlog.linkbudget import analyse, decided_times_s, write_interval_figures
     from companion.plots import Series, write_figures
 
     scan = scan if scan is not None else scan_tlog(tlog)

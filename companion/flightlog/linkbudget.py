@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from companion.tlog import (
+from companion.flightlog.tlog import (
     MSGID_SET_ATTITUDE_TARGET,
     Sidecar,
     TlogScan,

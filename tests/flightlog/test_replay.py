@@ -16,10 +16,8 @@ import pytest
 os.environ["MAVLINK20"] = "1"  # before mavutil is imported
 from pymavlink import mavutil
 
-from companion.link.codec import MavlinkCodec
-from companion.link.codec import dialect as d
-from companion.recorder import open_recorder
-from companion.replay import (
+from companion.flightlog.recorder import open_recorder
+from companion.flightlog.replay import (
     FlightInputs,
     Setpoint,
     add_replay_parser,
@@ -31,7 +29,9 @@ from companion.replay import (
     verify,
     write_replay,
 )
-from companion.tlog import scan_tlog
+from companion.flightlog.tlog import scan_tlog
+from companion.link.codec import MavlinkCodec
+from companion.link.codec import dialect as d
 
 T0_S = 1_700_000_000.0  # UNIX s at boot of the fake vehicle
 ALL_FIGURES = {"fig_path_3d.png", "fig_ep.png", "fig_thrust.png", "fig_omega.png",
@@ -131,7 +131,7 @@ def test_tlog_without_sidecar_gives_the_interval_figure(tmp_path: Path) -> None:
 
 
 def test_link_budget_times_setpoints_by_the_flight_cores_instants(tmp_path: Path) -> None:
-    from companion.linkbudget import report
+    from companion.flightlog.linkbudget import report
 
     rep = report(_flight(tmp_path, truth=False))
     assert rep["setpoint_clock"] == "sidecar" and rep["setpoints"]["by_cause"]["entry"] == 1
@@ -318,7 +318,7 @@ def test_bad_input_is_one_line_error(tmp_path: Path, capsys: pytest.CaptureFixtu
 
 @pytest.mark.integration
 def test_demo_recording_gives_the_whole_figure_set(tmp_path: Path) -> None:
-    from tests.test_linkbudget import run_demo_or_skip
+    from tests.flightlog.test_linkbudget import run_demo_or_skip
 
     tlog = run_demo_or_skip(tmp_path / "log")
     out = tmp_path / "out"
@@ -333,7 +333,7 @@ def test_verify_passes_on_the_demo_recording_and_fails_when_a_setpoint_is_altere
     """Bit for bit: the recorded inputs through a fresh flight core give the same setpoints."""
     import json
 
-    from tests.test_linkbudget import run_demo_or_skip
+    from tests.flightlog.test_linkbudget import run_demo_or_skip
 
     tlog = run_demo_or_skip(tmp_path / "log")
     assert _cli(["replay", str(tlog), "--verify"]) == 0
