@@ -53,13 +53,13 @@ from companion.flight import (
     start_record,
 )
 from companion.flight.clock import AutopilotClock
+from companion.flightlog.recorder import FlightRecorder, open_recorder_in
 from companion.io.links import Link, LinkOpenError, open_link, parse_link_url
 from companion.io.stream import StreamLink
 from companion.link import events as ev
 from companion.link.codec import signing_timestamp_10us
 from companion.link.session import OffboardSession, SessionConfig
 from companion.link.session_config import DEFAULT_STREAMS_US, FAST_STREAMS
-from companion.recorder import FlightRecorder, open_recorder_in
 
 TICK_S = 0.01  # session timers run at least this often (wall time), s
 MAX_BATCH = 64  # datagrams decoded together when a backlog is found
@@ -416,6 +416,7 @@ async def _run_async(req: RunRequest) -> tuple[dict[str, Any], bool]:
                               connect_timeout_s=fl.connect_timeout_s, reference_link=ref_link,
                               say=say, hard_timeout_s=hard, signing_clock=clock)
         except NoAutopilotError as exc:
+            recorder.discard_if_nothing_heard()  # no empty log after a failed connect
             raise RunError(str(exc) + _signing_hint(session, req)) from None
         finally:
             recorder.close()

@@ -14,11 +14,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from companion.flightlog.recorder import open_recorder
+from companion.flightlog.replay import write_replay
 from companion.link.codec import MavlinkCodec
 from companion.link.codec import dialect as d
 from companion.plots import D_ESTIMATED_LABEL, D_EXTERNAL_LABEL, D_LUMPED_LABEL
-from companion.recorder import open_recorder
-from companion.replay import write_replay
 
 M, M_O, G = 0.53, 0.45, 9.81
 T0_S = 1_700_000_000.0

@@ -23,6 +23,7 @@ from companion.app import (
     stop_on_signals,
 )
 from companion.config import Config
+from companion.flightlog.recorder import open_recorder_in
 from companion.identify.hover import HoverGains
 from companion.identify.mission import (
     ExcitationPlan,
@@ -32,7 +33,6 @@ from companion.identify.mission import (
 )
 from companion.io.links import LinkOpenError, open_link, parse_link_url
 from companion.link.session import OffboardSession
-from companion.recorder import open_recorder_in
 
 
 def fly_identification(url: str, cfg: Config, plan: ExcitationPlan, log_dir: Path,
@@ -76,6 +76,7 @@ async def _fly(url: str, cfg: Config, plan: ExcitationPlan, log_dir: Path, verbo
                               connect_timeout_s=fl.connect_timeout_s, say=say,
                               hard_timeout_s=hard)
         except NoAutopilotError as exc:
+            recorder.discard_if_nothing_heard()  # no empty log after a failed connect
             raise RunError(str(exc)) from None
         finally:
             recorder.close()

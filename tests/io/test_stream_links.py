@@ -154,7 +154,7 @@ def test_replay_sender_writes_frames_whole_over_serial_and_tcp() -> None:
 
 
 def test_replay_to_tcp_sends_every_recorded_frame(tmp_path: Path) -> None:
-    from companion.tlog import scan_tlog
+    from companion.flightlog.tlog import scan_tlog
     from tests.test_replay import _cli, _flight
 
     tlog = _flight(tmp_path, seconds=1.0, truth=False)

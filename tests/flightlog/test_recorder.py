@@ -19,11 +19,11 @@ import pytest
 os.environ["MAVLINK20"] = "1"  # before mavutil is imported: read MAVLink 2 frames
 from pymavlink import mavutil
 
+from companion.flightlog.recorder import FlightRecorder, open_recorder, open_recorder_in
 from companion.link.codec import MavlinkCodec
 from companion.link.codec import dialect as d
-from companion.recorder import FlightRecorder, open_recorder, open_recorder_in
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 class Signals(NamedTuple):
@@ -89,7 +89,7 @@ def test_sidecar_tags_sent_frames_and_records_steps(tmp_path: Path) -> None:
 
 @pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full")
 def test_full_disk_logs_once_stops_and_never_raises(tmp_path: Path, caplog) -> None:
-    caplog.set_level(logging.ERROR, logger="companion.recorder")
+    caplog.set_level(logging.ERROR, logger="companion.flightlog.recorder")
     rec = open_recorder("/dev/full", tmp_path / "side.jsonl")
     for _ in range(50):
         rec.record_frame(_frames()[1], "tx", cause="trigger")
@@ -137,7 +137,7 @@ CHILD = textwrap.dedent(
     """
     import sys
     from companion.link.codec import MavlinkCodec, dialect as d
-    from companion.recorder import open_recorder
+    from companion.flightlog.recorder import open_recorder
     rec = open_recorder(sys.argv[1])
     codec = MavlinkCodec(1, 191)
     i = 0
@@ -181,3 +181,62 @@ def test_kill_9_loses_at_most_the_last_record(tmp_path: Path) -> None:
             assert k == len(lines) - 1  # only the very last line may be cut
     steps = [p for p in parsed if p["k"] == "step"]
     assert steps[acknowledged]["signals"]["i"] == acknowledged
+
+
+def test_a_run_that_heard_nothing_leaves_no_files(tmp_path: Path) -> None:
+    """A failed connect: only our heartbeats and the config were written; nothing remains."""
+    rec = open_recorder_in(tmp_path / "flights" / "new", stem="run")
+    rec.record_event("flight_start", config={"a": 1})
+    rec.record_frame(_frames()[1], "tx", cause="heartbeat")
+    assert rec.discard_if_nothing_heard()
+    assert not (tmp_path / "flights").exists()
+
+
+def test_a_run_that_heard_the_autopilot_keeps_its_log(tmp_path: Path) -> None:
+    rec = open_recorder_in(tmp_path, stem="run")
+    rec.record_frame(_frames()[0], "rx")
+    assert not rec.discard_if_nothing_heard()
+    assert (tmp_path / "run.tlog").stat().st_size > 0 and (tmp_path / "run.jsonl").exists()
+
+
+def test_discard_leaves_files_and_folders_that_were_there_before(tmp_path: Path) -> None:
+    old = tmp_path / "old.tlog"
+    old.write_bytes(b"x" * 30)
+    (tmp_path / "keep.txt").write_text("mine")
+    rec = open_recorder(old)
+    assert rec.discard_if_nothing_heard()
+    assert old.read_bytes() == b"x" * 30 and not (tmp_path / "old.jsonl").exists()
+    assert (tmp_path / "keep.txt").exists()
+
+
+@pytest.mark.parametrize("argv", [["run", "--target", "udpin:127.0.0.1:14540"], ["demo"]])
+def test_the_default_log_folder_is_git_ignored(argv: list[str]) -> None:
+    """Flights must not show up in ``git status`` (issue 14 item 9)."""
+    import shutil
+
+    from companion.cli import build_parser
+
+    log_dir = build_parser().parse_args(argv).log
+    if shutil.which("git") is None or not (REPO / ".git").exists():
+        pytest.skip("not a git work tree")
+    probe = subprocess.run(["git", "-C", str(REPO), "check-ignore", "-q",
+                            str(Path(log_dir) / "flight-20260101-000000.tlog")], check=False)
+    assert probe.returncode == 0, f"{log_dir}/ is not git-ignored"
+
+
+def test_step_signals_are_compact_and_their_times_exact(tmp_path: Path) -> None:
+    """Step floats with 6 significant digits (figures), times as recorded (issue 14: log size)."""
+    rec = open_recorder_in(tmp_path, stem="s", clock=lambda: 1_700_000_000.123456789)
+    t_s = 12345.678901234
+    rec.record_step({"t_s": t_s, "dt_s": 0.0100000001, "p_ned_m": np.array([0.013260777108371258,
+                     -5.422763145357449e-07, -2.0]), "thrust_n": 5.953551738487337, "phase": "track",
+                     "p_pred_ned_m": None, "e": float("nan")}, t_s)
+    rec.record_event("flight_input", data={"p_ned_m": [0.013260777108371258]})
+    rec.close()
+    line, event = (tmp_path / "s.jsonl").read_text().splitlines()
+    step = json.loads(line)
+    assert step["t_s"] == t_s and step["signals"]["t_s"] == t_s and step["signals"]["dt_s"] == 0.0100000001
+    assert step["signals"]["p_ned_m"] == [0.0132608, -5.42276e-07, -2.0]
+    assert step["signals"]["thrust_n"] == 5.95355 and step["signals"]["e"] is None
+    assert '"phase":"track"' in line  # what readers grep for
+    assert json.loads(event)["data"]["p_ned_m"] == [0.013260777108371258]  # inputs stay exact

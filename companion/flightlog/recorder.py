@@ -9,11 +9,18 @@ Why this shape:
   frame with its cause (trigger, keep-alive, entry, heartbeat, command) and its index
   in the tlog; one ``"step"`` record per control step with the controller's signals;
   free-form ``"event"`` records.
+* Step signals are written with 6 significant digits (``STEP_SIGNIFICANT_DIGITS``; their
+  times ``t_s`` / ``dt_s`` exactly): they feed figures and summaries, and a float's full
+  17-digit ``repr`` made the step records 57 % of a demo's sidecar. Everything replay
+  ``--verify`` re-runs (``flight_input``, ``flight_setpoint`` events) is written exactly.
 * Both files are opened unbuffered and each record goes out in one ``write`` call, so
   the data is in the kernel as soon as the call returns: a ``kill -9`` loses at most
   the record being written. No fsync: surviving a power cut is not the goal.
 * A write error (full disk, yanked card) is logged once, stops recording and never
   raises into the flight loop; the vehicle must not depend on the logger.
+* A run that never heard the autopilot (failed connect) leaves nothing behind:
+  :meth:`FlightRecorder.discard_if_nothing_heard` removes the files this recorder created
+  (an empty tlog after each failed connect was all a user found, and replay picked it).
 """
 
 from __future__ import annotations
@@ -31,26 +38,34 @@ from typing import Any, BinaryIO, Literal
 logger = logging.getLogger(__name__)
 
 TLOG_STAMP = struct.Struct(">Q")  # microseconds since the UNIX epoch, big-endian
+STEP_SIGNIFICANT_DIGITS = 6  # of a step signal's floats: 1e-6 relative, far below any figure's pixel
+EXACT_STEP_KEYS = frozenset({"t_s", "dt_s"})  # step signals written exactly (times, s)
 
 
-def _plain(value: Any) -> Any:
-    """JSON-friendly copy: arrays -> lists, non-finite floats -> None, tuples -> lists."""
+def _plain(value: Any, digits: int | None = None) -> Any:
+    """JSON-friendly copy: arrays -> lists, non-finite floats -> None, tuples -> lists.
+
+    ``digits``: round floats to that many significant digits (mapping keys in
+    ``EXACT_STEP_KEYS`` excepted); None keeps them exact.
+    """
     if isinstance(value, float):
-        return value if math.isfinite(value) else None
+        if not math.isfinite(value):
+            return None
+        return value if digits is None else float(f"{value:.{digits}g}")
     if isinstance(value, (str, int, bool)) or value is None:
         return value
     if isinstance(value, Mapping):
-        return {str(k): _plain(v) for k, v in value.items()}
+        return {str(k): _plain(v, None if k in EXACT_STEP_KEYS else digits) for k, v in value.items()}
     if hasattr(value, "_asdict"):  # NamedTuple
-        return _plain(value._asdict())
+        return _plain(value._asdict(), digits)
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return _plain(dataclasses.asdict(value))
+        return _plain(dataclasses.asdict(value), digits)
     if hasattr(value, "tolist"):  # numpy array or scalar
-        return _plain(value.tolist())
+        return _plain(value.tolist(), digits)
     if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
+        return [_plain(v, digits) for v in value]
     try:
-        return _plain(float(value))
+        return _plain(float(value), digits)
     except (TypeError, ValueError):
         return str(value)
 
@@ -70,6 +85,7 @@ class FlightRecorder:
         clock: Callable[[], float] = time.time,
         tlog_path: Path | None = None,
         sidecar_path: Path | None = None,
+        created: tuple[Path, ...] = (),
     ) -> None:
         self._tlog = tlog
         self._sidecar = sidecar
@@ -77,7 +93,9 @@ class FlightRecorder:
         self.tlog_path = tlog_path
         self.sidecar_path = sidecar_path
         self.error: str | None = None
+        self._created = created  # files and directories this recorder made, deepest last
         self.frames_written = 0
+        self.rx_frames_written = 0
         self.records_written = 0
         self.records_dropped = 0
 
@@ -105,6 +123,8 @@ class FlightRecorder:
         if not self._write(self._tlog, stamp + bytes(frame)):
             return
         self.frames_written += 1
+        if direction == "rx":
+            self.rx_frames_written += 1
         if direction == "tx":
             msgid = frame[7] | (frame[8] << 8) | (frame[9] << 16) if len(frame) >= 10 else -1
             seq = frame[4] if len(frame) >= 5 else -1
@@ -117,10 +137,12 @@ class FlightRecorder:
         """One control step: ``signals`` is a mapping, NamedTuple or dataclass of values.
 
         ``t_s`` is the step's own time (e.g. vehicle time in s); the wall time is added.
+        Floats are kept to ``STEP_SIGNIFICANT_DIGITS`` (times exactly).
         """
         if self.error is not None:
             return
-        self._line({"k": "step", "t": self._clock(), "t_s": t_s, "signals": signals})
+        self._line({"k": "step", "t": self._clock(), "t_s": _plain(t_s),
+                    "signals": _plain(signals, STEP_SIGNIFICANT_DIGITS)}, plain=True)
 
     def record_event(self, kind: str, **fields: Any) -> None:
         """A free-form record (mode change, command result, warning ...)."""
@@ -136,6 +158,26 @@ class FlightRecorder:
             except OSError as exc:  # pragma: no cover - depends on the OS
                 logger.warning("flight recorder: error closing log: %s", exc)
 
+    def discard_if_nothing_heard(self) -> bool:
+        """Close; if no frame was received, remove what this recorder created. True if removed.
+
+        For a run that failed before hearing anything: its log holds our own heartbeats and
+        the configuration, nothing to analyse. Files that existed before (appended to) and
+        directories that are not empty are left alone.
+        """
+        self.close()
+        if self.rx_frames_written:
+            return False
+        for path in reversed(self._created):  # files first, then the directories they were in
+            try:
+                if path.is_dir():
+                    path.rmdir()
+                else:
+                    path.unlink(missing_ok=True)
+            except OSError:  # not empty, or already gone
+                pass
+        return True
+
     def __enter__(self) -> FlightRecorder:
         return self
 
@@ -143,9 +185,11 @@ class FlightRecorder:
         self.close()
 
     # -- internals
-    def _line(self, record: Mapping[str, Any]) -> None:
+    def _line(self, record: Mapping[str, Any], plain: bool = False) -> None:
+        """Write ``record`` as one JSON line (``plain``: it is JSON-friendly already)."""
         try:
-            text = json.dumps(_plain(record), separators=(",", ":"), allow_nan=False)
+            text = json.dumps(record if plain else _plain(record), separators=(",", ":"),
+                              allow_nan=False)
         except (TypeError, ValueError, RecursionError):
             self.records_dropped += 1
             return
@@ -189,15 +233,20 @@ def open_recorder(
     """
     tlog_p = Path(tlog_path)
     side_p = Path(sidecar_path) if sidecar_path is not None else tlog_p.with_suffix(".jsonl")
-    tlog_p.parent.mkdir(parents=True, exist_ok=True)
-    side_p.parent.mkdir(parents=True, exist_ok=True)
+    created: list[Path] = []
+    for parent in (tlog_p.parent, side_p.parent):
+        missing = [d for d in (parent, *parent.parents) if not d.exists()]
+        parent.mkdir(parents=True, exist_ok=True)
+        created += [d for d in reversed(missing) if d not in created]  # outermost first
+    created += [f for f in (tlog_p, side_p) if not f.exists()]
     tlog = open(tlog_p, "ab", buffering=0)
     try:
         sidecar = open(side_p, "ab", buffering=0)
     except OSError:
         tlog.close()
         raise
-    return FlightRecorder(tlog, sidecar, clock=clock, tlog_path=tlog_p, sidecar_path=side_p)
+    return FlightRecorder(tlog, sidecar, clock=clock, tlog_path=tlog_p, sidecar_path=side_p,
+                          created=tuple(created))
 
 
 def open_recorder_in(

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from companion.flightlog.tlog import Sidecar
 from companion.frames import rotation_from_q_wxyz
-from companion.tlog import Sidecar
 
 
 def truth_at_steps(truth: Path, t_s: np.ndarray) -> tuple[dict[str, np.ndarray] | None, str]:

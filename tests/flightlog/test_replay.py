@@ -16,20 +16,22 @@ import pytest
 os.environ["MAVLINK20"] = "1"  # before mavutil is imported
 from pymavlink import mavutil
 
-from companion.link.codec import MavlinkCodec
-from companion.link.codec import dialect as d
-from companion.recorder import open_recorder
-from companion.replay import (
+from companion.flightlog.recorder import open_recorder
+from companion.flightlog.replay import (
     FlightInputs,
     Setpoint,
     add_replay_parser,
+    command_mask,
     compare_setpoints,
+    is_command_message,
     replay_target,
     restream,
     verify,
     write_replay,
 )
-from companion.tlog import scan_tlog
+from companion.flightlog.tlog import scan_tlog
+from companion.link.codec import MavlinkCodec
+from companion.link.codec import dialect as d
 
 T0_S = 1_700_000_000.0  # UNIX s at boot of the fake vehicle
 ALL_FIGURES = {"fig_path_3d.png", "fig_ep.png", "fig_thrust.png", "fig_omega.png",
@@ -131,7 +133,7 @@ def test_tlog_without_sidecar_gives_the_interval_figure(tmp_path: Path) -> None:
 
 
 def test_link_budget_times_setpoints_by_the_flight_cores_instants(tmp_path: Path) -> None:
-    from companion.linkbudget import report
+    from companion.flightlog.linkbudget import report
 
     rep = report(_flight(tmp_path, truth=False))
     assert rep["setpoint_clock"] == "sidecar" and rep["setpoints"]["by_cause"]["entry"] == 1
@@ -163,16 +165,31 @@ def test_replay_target(url: str, kind: str | None) -> None:
             replay_target(url)
 
 
-def test_restream_is_received_in_full_by_pymavlink(tmp_path: Path) -> None:
+@pytest.mark.parametrize("name, command", [
+    ("COMMAND_LONG", True), ("COMMAND_INT", True), ("SET_MODE", True), ("SET_ATTITUDE_TARGET", True),
+    ("SET_POSITION_TARGET_LOCAL_NED", True), ("PARAM_SET", True), ("MISSION_ITEM_INT", True),
+    ("RC_CHANNELS_OVERRIDE", True), ("COMMAND_ACK", False), ("HEARTBEAT", False),
+    ("LOCAL_POSITION_NED", False), ("FOLLOW_TARGET", False), ("PARAM_VALUE", False)])
+def test_which_messages_replay_holds_back(name: str, command: bool) -> None:
+    assert is_command_message(name) is command
+
+
+@pytest.mark.parametrize("allow", [True, False], ids=["allow-commands", "default"])
+def test_restream_is_received_in_full_by_pymavlink(tmp_path: Path, allow: bool) -> None:
+    """Every frame with --allow-commands; without it all but the setpoints (held back)."""
     tlog = _flight(tmp_path, seconds=2.0)
-    expected = [bytes(scan_tlog(tlog).frame(i)) for i in range(scan_tlog(tlog).n_frames)]
+    scan = scan_tlog(tlog)
+    keep = np.ones(scan.n_frames, dtype=bool) if allow else ~command_mask(scan)
+    expected = [bytes(scan.frame(i)) for i in np.flatnonzero(keep)]
+    assert allow or 0 < len(expected) < scan.n_frames
     mavutil.set_dialect("ardupilotmega")
     listener = mavutil.mavlink_connection("udpin:127.0.0.1:0")
     port = listener.port.getsockname()[1]
     got: list[bytes] = []
     try:
         sender = threading.Thread(target=_cli, args=(["replay", str(tlog), "--to",
-                                                      f"udpout:127.0.0.1:{port}", "--speed", "8"],))
+                                                      f"udpout:127.0.0.1:{port}", "--speed", "8",
+                                                      *(["--allow-commands"] if allow else [])],))
         sender.start()
         while len(got) < len(expected):
             msg = listener.recv_match(blocking=True, timeout=5)
@@ -248,6 +265,48 @@ def test_verify_of_a_recording_without_its_flight_config_says_so(
     assert "no flight_start record" in err and len(err.strip().splitlines()) == 1
 
 
+def test_verify_of_a_directory_skips_an_empty_newer_tlog(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A failed connect used to leave an empty tlog; the newest file then verified 'OK, 0'."""
+    tlog = _flight(tmp_path, truth=False)
+    empty = tmp_path / "later.tlog"
+    empty.write_bytes(b"")
+    os.utime(tlog, (T0_S, T0_S))
+    os.utime(empty, (T0_S + 60, T0_S + 60))
+    assert _cli(["replay", str(tmp_path), "--verify"], rerun=fake_rerun) == 0
+    captured = capsys.readouterr()
+    assert "using flight.tlog" in captured.err and "later.tlog (empty)" in captured.err
+    assert "verify: OK" in captured.out and "OK, 0 setpoints" not in captured.out
+
+
+def test_replay_of_an_empty_tlog_is_one_line_error(tmp_path: Path,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    empty = tmp_path / "f.tlog"
+    empty.write_bytes(b"")
+    assert _cli(["replay", str(empty), "--verify"], rerun=fake_rerun) == 2
+    err = capsys.readouterr().err
+    assert "is empty" in err and len(err.strip().splitlines()) == 1
+
+
+def _cut_after_a_step(sidecar: Path, fraction: float) -> None:
+    """Keep the sidecar's lines up to the step record nearest ``fraction`` of the file."""
+    lines = sidecar.read_text().splitlines(keepends=True)
+    steps = [i for i, line in enumerate(lines) if line.startswith('{"k":"step"')]
+    cut = steps[int(fraction * len(steps))] + 1
+    sidecar.write_text("".join(lines[:cut]))
+
+
+@pytest.mark.parametrize("fraction", [0.1, 0.5, 0.9])
+def test_verify_fails_when_the_sidecar_is_shorter_than_the_tlog(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], fraction: float) -> None:
+    tlog = _flight(tmp_path, truth=False)
+    _cut_after_a_step(tlog.with_suffix(".jsonl"), fraction)
+    res = verify(tlog, fake_rerun)
+    assert not res.ok and "flight.jsonl ends before the tlog" in res.describe()
+    assert _cli(["replay", str(tlog), "--verify"], rerun=fake_rerun) == 1
+    assert "MISMATCH" in capsys.readouterr().out
+
+
 @pytest.mark.parametrize("argv, message", [
     (["replay", "{dir}/none.tlog", "--out", "{dir}/o"], "no such tlog"),
     (["replay", "{tlog}"], "nothing to do"),
@@ -264,7 +323,7 @@ def test_bad_input_is_one_line_error(tmp_path: Path, capsys: pytest.CaptureFixtu
 
 @pytest.mark.integration
 def test_demo_recording_gives_the_whole_figure_set(tmp_path: Path) -> None:
-    from tests.test_linkbudget import run_demo_or_skip
+    from tests.flightlog.test_linkbudget import run_demo_or_skip
 
     tlog = run_demo_or_skip(tmp_path / "log")
     out = tmp_path / "out"
@@ -279,7 +338,7 @@ def test_verify_passes_on_the_demo_recording_and_fails_when_a_setpoint_is_altere
     """Bit for bit: the recorded inputs through a fresh flight core give the same setpoints."""
     import json
 
-    from tests.test_linkbudget import run_demo_or_skip
+    from tests.flightlog.test_linkbudget import run_demo_or_skip
 
     tlog = run_demo_or_skip(tmp_path / "log")
     assert _cli(["replay", str(tlog), "--verify"]) == 0

@@ -9,9 +9,12 @@ recorder's ``.jsonl`` sidecar beside it and, for a flight against the mock, its
   data is absent is skipped and the summary says so.
 * ``--to URL --speed N``: every recorded frame sent (one UDP datagram each, or written whole to
   a TCP server or a serial port: companion/io/url.py), with the recorded timing divided by N,
-  so QGroundControl or MAVProxy can watch the flight again.
+  so QGroundControl or MAVProxy can watch the flight again. Frames that would make a vehicle
+  act (commands, setpoints, mode, parameter and mission writes: see :data:`COMMAND_MESSAGES`)
+  are held back unless ``--allow-commands``: aimed at an autopilot port by mistake, a replay
+  re-sent the recorded arm and OFFBOARD commands and the vehicle took off (issue 14 item 3).
 * ``--verify``: recorded SET_ATTITUDE_TARGET instants and values against those re-computed by
-  a pluggable ``rerun(inputs)``; see :mod:`companion.replay_verify` (re-exported here).
+  a pluggable ``rerun(inputs)``; see :mod:`companion.flightlog.replay_verify` (re-exported here).
 
 Only :func:`cmd_replay` touches a socket or a port; the rest takes arrays, files and callables.
 """
@@ -29,10 +32,9 @@ from typing import Any
 
 import numpy as np
 
-from companion.io.url import OPTION_HELP, LinkUrl
-from companion.linkbudget import setpoint_indices
-from companion.replay_truth import nominal_mass_kg, replay_disturbance, truth_at_steps
-from companion.replay_verify import (
+from companion.flightlog.linkbudget import setpoint_indices
+from companion.flightlog.replay_truth import nominal_mass_kg, replay_disturbance, truth_at_steps
+from companion.flightlog.replay_verify import (
     FlightInputs,
     Mismatch,
     Rerun,
@@ -44,19 +46,23 @@ from companion.replay_verify import (
     verify,
     wire_setpoints,
 )
-from companion.tlog import (
+from companion.flightlog.tlog import (
     Sidecar,
     TlogScan,
+    choose_tlog,
+    message_name,
     read_sidecar,
-    resolve_tlog,
+    require_frames,
     scan_tlog,
     sidecar_path_for,
 )
+from companion.io.url import OPTION_HELP, LinkUrl
 
 __all__ = [
     "FlightInputs", "Mismatch", "ReplayFigures", "Rerun", "Setpoint", "VerifyResult",
-    "add_replay_parser", "cmd_replay", "compare_setpoints", "default_rerun", "find_truth",
-    "load_inputs", "replay_target", "restream", "verify", "wire_setpoints", "write_replay",
+    "COMMAND_MESSAGES", "add_replay_parser", "cmd_replay", "command_mask", "compare_setpoints",
+    "default_rerun", "find_truth", "load_inputs", "replay_target", "restream", "verify",
+    "wire_setpoints", "write_replay",
 ]
 
 # Names the step signals may carry (the recorder stores whatever the flight loop passes).
@@ -163,7 +169,7 @@ def write_replay(tlog: Path, out: Path, truth: Path | None = None,
     """The paper's figures of a recorded flight and ``summary.md`` into ``out``."""
     import warnings
 
-    from companion.linkbudget import analyse, decided_times_s, write_interval_figures
+    from companion.flightlog.linkbudget import analyse, decided_times_s, write_interval_figures
     from companion.plots import Series, write_figures
 
     scan = scan if scan is not None else scan_tlog(tlog)
@@ -262,6 +268,43 @@ def _summary_md(tlog: Path, rep: dict[str, Any], cols: dict[str, Any], t_s: np.n
 
 
 # ---------------------------------------------------------------- re-stream
+# Messages that ask a vehicle to do something; replay --to holds them back unless told otherwise.
+# SET_* (SET_MODE, SET_ATTITUDE_TARGET, SET_POSITION_TARGET_*, SET_HOME_POSITION, ...) and
+# COMMAND_* except COMMAND_ACK (an answer) are matched by prefix; the rest by name.
+COMMAND_PREFIXES = ("SET_", "COMMAND_")
+COMMAND_MESSAGES = frozenset({
+    "PARAM_SET", "PARAM_EXT_SET", "PARAM_MAP_RC",  # parameter writes
+    "MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_CLEAR_ALL",
+    "MISSION_SET_CURRENT", "MISSION_WRITE_PARTIAL_LIST",  # mission upload / change
+    "MANUAL_CONTROL", "MANUAL_SETPOINT", "RC_CHANNELS_OVERRIDE",  # stick input
+    "REQUEST_DATA_STREAM", "GPS_INJECT_DATA", "LOG_ERASE", "FILE_TRANSFER_PROTOCOL",
+})
+NOT_COMMANDS = frozenset({"COMMAND_ACK"})
+
+
+def is_command_message(name: str) -> bool:
+    """True for a MAVLink message name that makes a receiving vehicle act."""
+    if name in NOT_COMMANDS:
+        return False
+    return name.startswith(COMMAND_PREFIXES) or name in COMMAND_MESSAGES
+
+
+def command_mask(scan: TlogScan) -> np.ndarray:
+    """Boolean mask of shape (n_frames,): True for frames :func:`is_command_message` holds back."""
+    ids = np.unique(scan.msgid)
+    bad = [int(i) for i in ids if is_command_message(message_name(int(i)))]
+    return np.isin(scan.msgid, bad)
+
+
+def _held_back_note(scan: TlogScan, held: np.ndarray) -> str:
+    """One line: how many frames were held back, by message, and how to send them."""
+    names, counts = np.unique(scan.msgid[held], return_counts=True)
+    order = np.argsort(-counts, kind="stable")
+    parts = ", ".join(f"{message_name(int(names[k]))} {int(counts[k])}" for k in order)
+    return (f"replay: held back {int(held.sum())} command/setpoint frames ({parts}); "
+            "--allow-commands sends them too")
+
+
 def restream(frames: Sequence[tuple[int, bytes]], send: Callable[[bytes], object], *,
              speed: float = 1.0, clock: Callable[[], float] = time.monotonic,
              sleep: Callable[[float], object] = time.sleep) -> int:
@@ -304,6 +347,10 @@ def add_replay_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--truth", type=Path, help="the mock's truth file (default: *truth*.jsonl beside)")
     p.add_argument("--to", metavar="URL", help=OPTION_HELP["replay"])
     p.add_argument("--speed", type=float, default=1.0, help="time scale of --to (2: twice as fast)")
+    p.add_argument("--allow-commands", action="store_true",
+                   help="with --to: also send the recorded commands, setpoints and mode changes "
+                   "(COMMAND_LONG/INT, SET_*, PARAM_SET, ...), which a vehicle would obey; "
+                   "held back by default")
     p.add_argument("--verify", action="store_true", help="re-run the inputs, compare setpoints")
     p.set_defaults(func=cmd_replay)
     return p  # type: ignore[no-any-return]
@@ -315,8 +362,12 @@ def cmd_replay(args: argparse.Namespace, *, rerun: Rerun | None = None) -> int:
         if not (args.out or args.to or args.verify):
             raise ValueError("nothing to do: give --out DIR, --to URL and/or --verify")
         target = replay_target(args.to) if args.to else None  # a bad URL: refused first
-        tlog = resolve_tlog(args.flight)
+        choice = choose_tlog(args.flight)
+        if choice.note:
+            print(f"replay: {choice.note}", file=sys.stderr)
+        tlog = choice.path
         scan = scan_tlog(tlog)
+        require_frames(scan, tlog)
         code = 0
         if args.out:
             truth = args.truth if args.truth is not None else find_truth(tlog)
@@ -329,7 +380,11 @@ def cmd_replay(args: argparse.Namespace, *, rerun: Rerun | None = None) -> int:
         if target is not None:
             from companion.io.sender import open_sender
 
-            frames = [(int(scan.t_us[i]), scan.frame(i)) for i in range(scan.n_frames)]
+            held = (np.zeros(scan.n_frames, dtype=bool) if args.allow_commands
+                    else command_mask(scan))
+            if held.any():
+                print(_held_back_note(scan, held))
+            frames = [(int(scan.t_us[i]), scan.frame(i)) for i in np.flatnonzero(~held)]
             with open_sender(target) as sender:
                 n = restream(frames, sender.send, speed=args.speed)
             print(f"replay: sent {n} frames to {target}")
