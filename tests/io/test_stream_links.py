@@ -155,7 +155,7 @@ def test_replay_sender_writes_frames_whole_over_serial_and_tcp() -> None:
 
 def test_replay_to_tcp_sends_every_recorded_frame(tmp_path: Path) -> None:
     from companion.flightlog.tlog import scan_tlog
-    from tests.test_replay import _cli, _flight
+    from tests.flightlog.test_replay import _cli, _flight
 
     tlog = _flight(tmp_path, seconds=1.0, truth=False)
     scan = scan_tlog(tlog)
@@ -172,7 +172,8 @@ def test_replay_to_tcp_sends_every_recorded_frame(tmp_path: Path) -> None:
 
         t = threading.Thread(target=accept)
         t.start()
-        code = _cli(["replay", str(tlog), "--to", f"tcp://127.0.0.1:{port}", "--speed", "50"])
+        code = _cli(["replay", str(tlog), "--to", f"tcp://127.0.0.1:{port}", "--speed", "50",
+                     "--allow-commands"])  # every frame, the recorded commands too
         t.join(timeout=30)
     assert code == 0 and bytes(received) == expected and scan.n_frames > 10
 
