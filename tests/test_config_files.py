@@ -73,6 +73,7 @@ def test_every_shipped_name_loads_as_what_it_is():
     import tomllib
 
     from sitl_mock.config import load_config as load_mock_config
+    from companion.linkemu.profile import load_profile
 
     names = config_files.shipped_names()
     assert {"mock_case2", "px4_sitl", "mock", "mock_px4sih"} <= set(names)
@@ -90,6 +91,9 @@ def test_every_shipped_name_loads_as_what_it_is():
         except ConfigError:
             pass
         path = config_files.resolve_config(name)
+        if name.startswith("links/"):  # a radio profile of companion link-emulator
+            load_profile(str(path))
+            continue
         try:
             load_mock_config(path)
             as_mock.add(name)
