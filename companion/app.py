@@ -143,7 +143,9 @@ async def _run_async(req: RunRequest) -> tuple[dict[str, Any], bool]:
                 print(f"companion: {text}", file=sys.stderr, flush=True)
 
         fl = req.cfg.flight
-        hard = fl.connect_timeout_s + 10.0 + 10 * (req.options.duration_s + req.options.approach_timeout_s + fl.land_timeout_s)
+        hard = fl.connect_timeout_s + 10.0 + 10 * (req.options.duration_s + fl.target_timeout_s
+                                                   + req.options.approach_timeout_s
+                                                   + fl.land_timeout_s)
         try:
             stats = await fly(link, session, core, recorder, stop,
                               connect_timeout_s=fl.connect_timeout_s, reference_link=ref_link,

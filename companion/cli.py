@@ -12,6 +12,16 @@ from typing import Any
 from companion.config import Config, ConfigError, load_config, replace_section
 
 DEFAULT_FLIGHT_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "mock_case2.toml"
+# exit codes of run / demo: 0 flown as planned, 1 failed, 2 bad input; 130 (128 + SIGINT, as a
+# shell reports Ctrl-C) interrupted by Ctrl-C / SIGTERM, landed or stopped before take-off
+EXIT_INTERRUPTED = 130
+
+
+def flight_exit_code(summary: dict[str, Any], ok: bool) -> int:
+    """0 when the flight was flown as planned, 130 when interrupted, else 1."""
+    if ok:
+        return 0
+    return EXIT_INTERRUPTED if summary.get("interrupted") else 1
 
 
 def _add_simulate(sub: Any) -> None:
@@ -283,7 +293,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(json.dumps(summary))
     else:
         _print_flight(summary, f"companion run: {cfg.source}")
-    return 0 if ok else 1
+    return flight_exit_code(summary, ok)
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
@@ -309,7 +319,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         source = cfg.source if cfg is not None else "configs/mock_case2.toml"
         _print_flight(summary, f"companion demo: mock PX4, Case 2 ({source})")
         print_link_budget(summary)
-    return 0 if ok else 1
+    return flight_exit_code(summary, ok)
 
 
 def _cmd_identify(args: argparse.Namespace) -> int:

@@ -204,6 +204,9 @@ class FlightConfig:
     # acceleration bound of the take-off / approach reference, m/s^2 (its steps reach the body
     # rates through alpha_dot and filter (31): a slow vehicle wants it gentle)
     approach_accel_m_s2: float = _spec(positive=True, required=False, default=1.5)
+    # no target report within this (autopilot time, from the first state sample): not arming,
+    # the run ends non-zero (--reference builtin needs no target), s
+    target_timeout_s: float = _spec(positive=True, required=False, default=10.0)
 
 
 @dataclass(frozen=True, slots=True)

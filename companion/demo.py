@@ -45,7 +45,7 @@ def run_demo(duration_s: float, speed: float, log_dir: Path, verbose: bool,
     mock_args = ("--config", str(mock_config)) if mock_config is not None else ()
     mock = start_mock("--speed", f"{speed:g}", "--seed", str(seed), "--truth", str(truth),
                       "--target-rate", f"{target_rate_hz:g}", "--target-noise", f"{TARGET_NOISE_M:g}",
-                      *mock_args)
+                      *mock_args, own_session=True)  # a Ctrl-C lands: the mock must outlive it
     try:
         req = RunRequest(f"udpin:127.0.0.1:{mock.onboard_remote}", cfg,
                          FlightOptions(duration_s=duration_s, settle_s=cfg.simulation.settle_s),

@@ -77,14 +77,18 @@ class MockProcess:
         raise AssertionError("no counters line in stderr:\n" + stderr[-2000:])
 
 
-def start_mock(*extra: str, timeout_s: float = 20.0, attempts: int = 3) -> MockProcess:
+def start_mock(*extra: str, timeout_s: float = 20.0, attempts: int = 3,
+               own_session: bool = False) -> MockProcess:
     """Start ``python -m sitl_mock`` on free ports; wait for its ready line.
 
     The ports were free when picked; if another process takes one before the mock binds it, the
-    mock exits with its one-line "already in use" error and this tries again with new ports."""
+    mock exits with its one-line "already in use" error and this tries again with new ports.
+    ``own_session``: the mock runs in a session (and process group) of its own, so a Ctrl-C at
+    the terminal (SIGINT to the whole foreground group) does not reach it: ``companion demo``
+    needs the vehicle to outlive its own landing, and stops it with :meth:`MockProcess.stop`."""
     for attempt in range(attempts):
         try:
-            return _start_once(extra, timeout_s)
+            return _start_once(extra, timeout_s, own_session)
         except _PortRace:
             if attempt == attempts - 1:
                 raise AssertionError("sitl-mock: ports kept being taken") from None
@@ -95,7 +99,7 @@ class _PortRace(Exception):
     pass
 
 
-def _start_once(extra: tuple[str, ...], timeout_s: float) -> MockProcess:
+def _start_once(extra: tuple[str, ...], timeout_s: float, own_session: bool = False) -> MockProcess:
     ob, gcs, ob_remote, gcs_remote = free_udp_ports(4)
     env = dict(os.environ)
     env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
@@ -105,7 +109,7 @@ def _start_once(extra: tuple[str, ...], timeout_s: float) -> MockProcess:
            "--status-interval", "0", *extra]
     err_file = tempfile.TemporaryFile(mode="w+", encoding="utf-8")
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=err_file, text=True,
-                            env=env, cwd=str(ROOT))
+                            env=env, cwd=str(ROOT), start_new_session=own_session)
     mp = MockProcess(proc, ob, gcs, ob_remote, gcs_remote, stderr_file=err_file)
     deadline = time.monotonic() + timeout_s
     assert proc.stdout is not None

@@ -2,13 +2,16 @@
 
 Fed with the session's events (``feed(event) -> actions``), it owns the phases
 
-    connect -> streams -> entry -> offboard -> arming -> flying (climb, approach, track)
-    -> landing -> done
+    connect -> streams -> target -> entry -> offboard -> arming -> flying (climb, approach,
+    track) -> landing -> done
 
 and returns actions (setpoints, commands, step records, notes, the end).  It never reads a
 clock: every time is the autopilot's (time_boot_ms of the newest state sample), so the app, the
 tests and replay --verify run the same lines on the same inputs and get the same setpoints.
 
+* target: nothing is armed before the target has reported (``flight.target_timeout_s`` of
+  autopilot time from the first state sample; then the run ends, not armed, not ok);
+  ``--reference builtin`` needs no target and skips it.
 * entry: setpoints (zero rates, zero thrust; cause ``entry``) every ``entry_period_s`` for
   ``flight.entry_stream_s``, then DO_SET_MODE OFFBOARD (1, 6); once in OFFBOARD, arm.  "In
   OFFBOARD" and "armed" are what PX4's ACCEPTED COMMAND_ACK or its heartbeat says, whichever comes
@@ -22,6 +25,8 @@ tests and replay --verify run the same lines on the same inputs and get the same
   the step says ``transmit`` (or, as a last guard, when the link has been silent for
   ``trigger.max_silence_s`` of autopilot time: the held command again, cause ``keepalive``).
 * after ``duration_s`` of tracking, or a StopRequest: AUTO.LAND (1, 4, 6), wait for the disarm.
+  Only a flight that tracked and was not interrupted ends ``ok``: landing after an approach that
+  never met the target, or after a StopRequest (``interrupted``), is not a success.
 * leaving OFFBOARD uncommanded (a failsafe) or a reboot: transmitting stops, nothing is commanded
   again (no re-arm, no OFFBOARD re-entry); the run ends and says why.
 """
@@ -59,7 +64,7 @@ from companion.params import conditioner_params, controller_params, predictor_pa
 
 Vec3 = tuple[float, float, float]
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
-PHASES = ("connect", "streams", "entry", "offboard", "arming", "flying", "holding", "landing",
+PHASES = ("connect", "streams", "target", "entry", "offboard", "arming", "flying", "holding", "landing",
           "done")
 
 
@@ -118,6 +123,8 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin):
         self.armed = False
         self.mode: str | None = None
         self.finished: FinishedAction | None = None
+        self.interrupted = False  # a StopRequest (Ctrl-C / SIGTERM) came before the end
+        self._target_wait_s: float | None = None  # autopilot time the wait for the target began
         self._att: ev.AttitudeQuaternion | None = None
         self._pos: ev.LocalPosition | None = None
         self._t_ms: int | None = None  # time_boot_ms of the last control step
@@ -192,8 +199,14 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin):
         self._retry_due(t, out)
         self._confirm_due(t, out)
         if self.phase == "streams" and self._att is not None:
-            self._entry_start_s = t
-            self._go("entry", out, f"streaming entry setpoints for {self.cfg.flight.entry_stream_s} s")
+            self._target_wait_s = t
+            if self.opt.reference == "builtin":
+                self.phase = "target"
+            else:
+                self._go("target", out, f"waiting up to {self.cfg.flight.target_timeout_s:g} s "
+                         f"for the target's {self._report_kind()} reports before arming")
+        if self.phase == "target":
+            self._wait_for_target(t, out)
         if self.phase in ("entry", "offboard", "arming"):
             self._entry_setpoint(t, out)
             if self.phase == "entry" and t - (self._entry_start_s or t) >= \
@@ -205,6 +218,19 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin):
         elif self.phase == "landing" and self._land_t_s is not None \
                 and t - self._land_t_s > self.cfg.flight.land_timeout_s:
             self._finish(False, f"no disarm within {self.cfg.flight.land_timeout_s} s of AUTO.LAND", out)
+
+    def _report_kind(self) -> str:
+        what = "LOCAL_POSITION_NED" if self.opt.reference == "local-position" else "FOLLOW_TARGET"
+        return f"{what} (system {self.cfg.flight.target_sysid})"
+
+    def _wait_for_target(self, t: float, out: list[Action]) -> None:
+        """Phase ``target``: entry once the target has reported, the end after the timeout."""
+        if self.opt.reference == "builtin" or self.ref.has_reports:
+            self._entry_start_s = t
+            self._go("entry", out, f"streaming entry setpoints for {self.cfg.flight.entry_stream_s} s")
+        elif t - (self._target_wait_s or t) >= self.cfg.flight.target_timeout_s - 1e-9:
+            self._finish(False, f"no target reports ({self._report_kind()}) within "
+                         f"{self.cfg.flight.target_timeout_s:g} s: not arming", out)
 
     def _on_mode(self, e: ev.ModeChanged, out: list[Action]) -> None:
         self.mode = e.mode
@@ -245,7 +271,9 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin):
             self._go("flying", out, "armed; taking off")
         elif not e.armed and self.phase == "landing":
             self.landed = True
-            self._finish(True, "landed and disarmed", out)
+            short = self._incomplete()
+            self._finish(short is None, "landed and disarmed" + (f", but {short}" if short else ""),
+                         out)
         elif not e.armed and self.phase == "flying":
             self._finish(False, "disarmed in flight by the autopilot", out)
 
@@ -258,12 +286,23 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin):
                      "OFFBOARD", out)
 
     def _on_stop(self, e: StopRequest, out: list[Action]) -> None:
+        if self.phase != "landing":  # a stop while landing after the mission changes nothing
+            self.interrupted = True
         if self.phase in ("flying", "arming", "offboard") and (self.armed or self.phase == "flying"):
             self._land(f"stop requested ({e.reason})", out)
         elif self.phase != "landing":
             self._finish(False, f"stopped before take-off ({e.reason})", out)
 
     # ================================================================ helpers
+    def _incomplete(self) -> str | None:
+        """Why a flight that landed is no success (None: it is one).  A subclass with another
+        mission (companion/identify/mission.py) says what its own success is."""
+        if self.interrupted:
+            return "interrupted before the mission was done"
+        if self._t_track_s is None:
+            return "it never tracked the target"
+        return None
+
     def _clock(self, time_boot_ms: int) -> None:
         t = time_boot_ms / 1000.0
         if self._t_s is None or t > self._t_s:
@@ -314,6 +353,7 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin):
         s = self.metrics.summary()
         s.update({"offboard_failsafes": self.offboard_failsafes, "landed": self.landed,
                   "phase": self.phase, "reason": self.finished.reason if self.finished else None,
+                  "interrupted": self.interrupted,
                   "reports_used": self.ref.reports_used, "max_tilt_deg": self.max_tilt_deg,
                   "safety_trip": self.trip.reason if self.trip else None})
         return s

@@ -249,6 +249,12 @@ class IdentifyCore(FlightCore):
             thrust_n = thrust_n + frac * v.nominal_mass_kg * v.gravity_m_s2
         super()._send(t, omega, thrust_n, cause, out)
 
+    def _incomplete(self) -> str | None:
+        """An identification needs no target: only an interruption makes it no success."""
+        if self.interrupted and not self.excitations_done:
+            return "interrupted before the excitations were done"
+        return None
+
     def summary(self) -> dict[str, Any]:
         s = super().summary()
         s.update({"excitations_done": self.excitations_done,

@@ -145,7 +145,7 @@ def test_hundred_thousand_mutated_datagrams_at_the_companion_port_while_flying(
             proc.wait()
         mock.stop()
     reader.join(timeout=5)
-    assert proc.returncode == 0, "".join(lines[-30:])
+    assert proc.returncode == 130, "".join(lines[-30:])  # interrupted (SIGINT), landed
     s = json.loads(out.strip().splitlines()[-1])
     assert s["landed"] is True and s["offboard_failsafes"] == 0, s["reason"]
     assert "Traceback" not in "".join(lines)

@@ -145,8 +145,9 @@ def test_ctrl_c_in_flight_lands_and_waits_for_the_disarm(tmp_path: Path) -> None
             proc.kill()
         mock.stop()
     summary = json.loads(out.strip().splitlines()[-1])
-    assert proc.returncode == 0, err[-2000:]
+    assert proc.returncode == 130, err[-2000:]  # interrupted: landed, but not the planned flight
     assert summary["landed"] is True and summary["offboard_failsafes"] == 0
+    assert summary["interrupted"] is True
 
 
 def test_target_on_its_own_link_and_clock_is_tracked(tmp_path: Path) -> None:

@@ -1,0 +1,103 @@
+"""Issue 14 items 4 and 7, sans-I/O: no arming without the target, and which landings are no
+success (never tracked, interrupted).  Literal events in, actions out."""
+
+from __future__ import annotations
+
+from companion.config import replace_section
+from companion.flight import CommandAction, FinishedAction, FlightOptions, NoteAction, StopRequest
+from companion.link import events as ev
+from tests.test_flight import CFG, Script
+
+
+def commands(s: Script) -> list[str]:
+    return [a.name for a in s.actions if isinstance(a, CommandAction)]
+
+
+def run_without_target(s: Script, samples: int) -> list[object]:
+    s.feed(ev.AutopilotConnected(1, 1))
+    out: list[object] = []
+    for _ in range(samples):
+        out += s.sample(target=False)
+        if s.core.phase == "done":
+            break
+    return out
+
+
+def test_no_target_reports_means_no_arming_and_a_one_line_reason() -> None:
+    cfg = replace_section(CFG, "flight", target_timeout_s=2.0)
+    s = Script(cfg=cfg)
+    out = run_without_target(s, 1000)  # 10 s of autopilot time, 5 x the timeout
+    assert commands(s) == []  # neither OFFBOARD nor arm was asked for
+    assert s.core.phase == "done" and not s.core.armed
+    end = [a for a in out if isinstance(a, FinishedAction)]
+    assert len(end) == 1 and not end[0].ok
+    assert "no target reports" in end[0].reason and "2 s" in end[0].reason
+    assert "\n" not in end[0].reason
+    waits = [a.text for a in out if isinstance(a, NoteAction) and "waiting up to 2 s" in a.text]
+    assert len(waits) == 1 and "FOLLOW_TARGET (system 2)" in waits[0]
+
+
+def test_the_wait_ends_at_the_timeout_in_autopilot_time() -> None:
+    cfg = replace_section(CFG, "flight", target_timeout_s=1.0)
+    s = Script(cfg=cfg)
+    s.feed(ev.AutopilotConnected(1, 1))
+    s.sample(target=False)  # the first state sample starts the wait (t = 1.01 s)
+    t_start = s.t_ms
+    while s.core.phase != "done":
+        s.sample(target=False)
+    assert s.t_ms - t_start == 1000
+
+
+def test_a_late_target_within_the_timeout_lets_the_flight_go_on() -> None:
+    s = Script()
+    run_without_target(s, 300)  # 3 s without reports (timeout 10 s)
+    assert s.core.phase == "target" and commands(s) == []
+    s.until(lambda a: a == CommandAction("offboard"))
+    assert s.core.phase == "offboard"
+
+
+def test_builtin_reference_needs_no_target() -> None:
+    s = Script(FlightOptions(reference="builtin", duration_s=1.0, settle_s=0.2))
+    run_without_target(s, 200)
+    assert "offboard" in commands(s)
+    assert not any(isinstance(a, NoteAction) and "waiting up to" in a.text for a in s.actions)
+
+
+def test_landing_after_an_approach_that_never_tracked_is_no_success() -> None:
+    s = Script(FlightOptions(duration_s=1.0, settle_s=0.2, approach_timeout_s=0.5))
+    s.to_flying()
+    s.until(lambda a: a == CommandAction("land"))  # the climb alone outlasts 0.5 s
+    out = s.feed(ev.ArmedChanged(False))
+    assert isinstance(out[-1], FinishedAction) and not out[-1].ok
+    assert "never tracked" in out[-1].reason
+    assert s.core.summary()["landed"] is True
+
+
+def test_interrupted_flight_lands_but_is_no_success() -> None:
+    s = Script(FlightOptions(duration_s=30.0, settle_s=0.2))
+    s.to_flying()
+    s.until(lambda a: isinstance(a, NoteAction) and "tracking the target" in a.text)
+    assert s.feed(StopRequest("interrupted"))[-1] == CommandAction("land")
+    out = s.feed(ev.ArmedChanged(False))
+    assert isinstance(out[-1], FinishedAction) and not out[-1].ok
+    assert "interrupted" in out[-1].reason
+    summary = s.core.summary()
+    assert summary["interrupted"] is True and summary["landed"] is True
+
+
+def test_a_stop_during_the_planned_landing_is_no_interruption() -> None:
+    s = Script(FlightOptions(duration_s=1.0, settle_s=0.2))
+    s.to_flying()
+    s.until(lambda a: a == CommandAction("land"))
+    s.feed(StopRequest("interrupted"))
+    out = s.feed(ev.ArmedChanged(False))
+    assert out[-1] == FinishedAction(True, "landed and disarmed")
+    assert s.core.summary()["interrupted"] is False
+
+
+def test_stop_before_take_off_is_an_interruption() -> None:
+    s = Script()
+    s.feed(ev.AutopilotConnected(1, 1))
+    s.sample()
+    s.feed(StopRequest("interrupted"))
+    assert s.core.summary()["interrupted"] is True and not s.core.finished.ok
