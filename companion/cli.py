@@ -15,6 +15,9 @@ DEFAULT_FLIGHT_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "mock_
 # exit codes of run / demo: 0 flown as planned, 1 failed, 2 bad input; 130 (128 + SIGINT, as a
 # shell reports Ctrl-C) interrupted by Ctrl-C / SIGTERM, landed or stopped before take-off
 EXIT_INTERRUPTED = 130
+EXIT_STATUS_HELP = ("exit status: 0 flown as planned (tracked, landed, disarmed); 1 failed (no "
+                    "autopilot, no target: not armed, failsafe, never tracked); 2 bad input; 130 "
+                    "interrupted by Ctrl-C / SIGTERM (it lands first)")
 
 
 def flight_exit_code(summary: dict[str, Any], ok: bool) -> int:
@@ -55,6 +58,7 @@ def _add_run(sub: Any) -> None:
         "run", help="fly a PX4 (or the mock) over MAVLink with the event-triggered controller",
         description="Connect to a PX4 autopilot, enter OFFBOARD, arm, take off, approach and "
         "track the target's reports, then AUTO.LAND and wait for the disarm.",
+        epilog=EXIT_STATUS_HELP,
     )
     p.add_argument("--target", required=True, metavar="URL",
                    help="autopilot link: udp:HOST:PORT / udpin:HOST:PORT (listen), udpout:HOST:PORT")
@@ -96,6 +100,7 @@ def _add_demo(sub: Any) -> None:
         "demo", help="fly the built-in mock PX4 and its target end to end (Case 2)",
         description="Start sitl-mock with its moving target on free loopback ports and fly it with "
         "exactly the code of `companion run` (configs/mock_case2.toml), land, summarise.",
+        epilog=EXIT_STATUS_HELP,
     )
     p.add_argument("--duration", type=float, default=20.0, help="seconds of tracking (default 20)")
     p.add_argument("--speed", type=float, default=1.0, help="mock speed factor (default 1)")
@@ -253,24 +258,62 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 1 if res.diverged else 0
 
 
-def _print_flight(summary: dict[str, Any], title: str) -> None:
-    from rich.console import Console
-    from rich.table import Table
+# the flight table: (JSON key, what the figure is, with its unit); rows of missing keys are left out
+FLIGHT_FIGURES = (
+    ("reason", "how it ended"),
+    ("rmse_true_ep_m", "error vs true target, RMS, m"),
+    ("max_true_ep_m", "error vs true target, max, m"),
+    ("rmse_ep_m", "error vs filtered reference, RMS, m"),
+    ("max_ep_m", "error vs filtered reference, max, m"),
+    ("tracking_s", "tracking time (autopilot), s"),
+    ("setpoints_sent", "setpoints sent (all causes)"),
+    ("setpoints_per_s", "setpoints/s while tracking"),
+    ("sent_by_cause", "setpoints sent by cause"),
+    ("bytes_sent", "bytes sent (all frames), B"),
+    ("setpoint_bytes", "setpoint bytes, B"),
+    ("offboard_failsafes", "OFFBOARD failsafes"),
+    ("landed", "landed and disarmed"),
+    ("latency_us", "state -> setpoint latency, us"),
+    ("tlog", "flight log"),
+)
 
-    table = Table(title=title)
-    table.add_column("figure")
-    table.add_column("value", justify="right")
-    keys = ("reason", "rmse_ep_m", "max_ep_m", "setpoints_sent", "setpoints_per_s", "sent_by_cause",
-            "bytes_sent", "setpoint_bytes", "offboard_failsafes", "landed", "tracking_s",
-            "latency_us", "tlog")
-    for key in keys:
-        value = summary.get(key)
+
+def flight_rows(summary: dict[str, Any]) -> list[tuple[str, str, str]]:
+    """(figure, value, JSON key) for the table of run / demo.
+
+    The true error (against the mock's ground truth) is shown when the truth is known, first;
+    a figure the run could not know (``None`` true error, e.g. on a real vehicle) is left out
+    instead of printed as "None", except the companion's own error, which is always shown."""
+    rows = []
+    for key, label in FLIGHT_FIGURES:
+        if key not in summary:
+            continue
+        value = summary[key]
+        if value is None and key in ("rmse_true_ep_m", "max_true_ep_m"):
+            continue
         if isinstance(value, float):
             value = f"{value:.6g}"
         elif isinstance(value, dict):
             value = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
                               for k, v in value.items())
-        table.add_row(key, str(value))
+        rows.append((label, str(value), key))
+    return rows
+
+
+def _print_flight(summary: dict[str, Any], title: str) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    rows = flight_rows(summary)
+    caption = ["filtered reference: the target's reports as the companion conditioned them"]
+    if any(key == "rmse_true_ep_m" for _, _, key in rows):
+        caption.insert(0, "true target: the mock's noise-free target (its ground truth)")
+    table = Table(title=title, caption="; ".join(caption))
+    table.add_column("figure")
+    table.add_column("value", justify="right")
+    table.add_column("--json key", style="dim")
+    for row in rows:
+        table.add_row(*row)
     Console(stderr=False).print(table)
 
 
