@@ -41,6 +41,7 @@ from companion.link.codec import signing_timestamp_10us
 from companion.link.session import OffboardSession, SessionConfig
 from companion.link.session_config import DEFAULT_STREAMS_US, FAST_STREAMS
 from companion.recorder import open_recorder_in
+from companion.status import StatusLine
 
 __all__ = ["NoAutopilotError", "RunError", "RunRequest", "RunStats", "fly", "run_flight",
            "session_config", "stop_on_signals", "release_signals", "wall_signing_clock"]
@@ -138,9 +139,7 @@ async def _run_async(req: RunRequest) -> tuple[dict[str, Any], bool]:
         loop = asyncio.get_running_loop()
         stop = stop_on_signals(loop)
 
-        def say(text: str) -> None:
-            if req.verbose:
-                print(f"companion: {text}", file=sys.stderr, flush=True)
+        status = StatusLine(sys.stderr) if req.verbose else None  # the live line, notes
 
         fl = req.cfg.flight
         hard = fl.connect_timeout_s + 10.0 + 10 * (req.options.duration_s + fl.target_timeout_s
@@ -149,10 +148,13 @@ async def _run_async(req: RunRequest) -> tuple[dict[str, Any], bool]:
         try:
             stats = await fly(link, session, core, recorder, stop,
                               connect_timeout_s=fl.connect_timeout_s, reference_link=ref_link,
-                              say=say, hard_timeout_s=hard, signing_clock=clock)
+                              say=status.note if status else _silent, hard_timeout_s=hard,
+                              signing_clock=clock, on_tick=status.tick if status else None)
         except NoAutopilotError as exc:
             raise RunError(str(exc) + _signing_hint(session, req)) from None
         finally:
+            if status is not None:
+                status.close()
             recorder.close()
             release_signals(loop)
     finally:
@@ -169,6 +171,10 @@ async def _run_async(req: RunRequest) -> tuple[dict[str, Any], bool]:
     summary["require_signed_telemetry"] = req.require_signed_telemetry
     ok = core.finished is not None and core.finished.ok
     return summary, ok
+
+
+def _silent(text: str) -> None:
+    """``say`` of a --quiet run."""
 
 
 def _signing_hint(session: OffboardSession, req: RunRequest) -> str:

@@ -111,6 +111,11 @@ class FlightLoop:
         # any, through a reader task into a deque the loop drains (target reports are timestamped)
         self._ref_pending: deque[Any] = deque()
         self.t0_s = 0.0  # loop time at the start, s
+        self.last_signals: dict[str, Any] | None = None  # the newest control step's signals
+        # optional fields of the live status line (companion/status.py), written by whoever
+        # measures them: "link_share" (0..1 of the link's capacity), "delay_ms" (loop delay),
+        # or any other name: value; absent fields are not shown
+        self.status_extra: dict[str, Any] = {}
 
     # ================================================================ the loop
     async def run(self) -> RunStats:
@@ -235,6 +240,7 @@ class FlightLoop:
             {"offboard": session.set_mode_offboard, "arm": session.arm,
              "land": session.set_mode_land, "hold": session.set_mode_hold}[action.name](now)
         elif isinstance(action, StepAction):
+            self.last_signals = action.signals
             records.append(("step", {"t_s": action.t_s, "signals": action.signals}))
         elif isinstance(action, NoteAction):
             records.append(("note", {"note": action.kind, "text": action.text}))

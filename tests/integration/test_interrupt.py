@@ -73,3 +73,6 @@ def test_ctrl_c_on_run_lands_and_exits_130(tmp_path: Path) -> None:
     assert "Traceback" not in err
     s = json.loads(out.strip().splitlines()[-1])
     assert s["interrupted"] is True and s["landed"] is True
+    # stderr is a pipe here: the status line comes as plain periodic lines, not redrawn
+    plain = [ln for ln in err.splitlines() if ln.startswith("companion: status flying/")]
+    assert plain and "\r" not in err
