@@ -161,6 +161,8 @@ async def _run_async(req: RunRequest) -> tuple[dict[str, Any], bool]:
         link.close()
         if ref_link is not None:
             ref_link.close()
+    if core.refused is not None:  # no --config and not the mock: a one-line error
+        raise RunError(core.refused)
     summary = _summary(core, stats, session, recorder.tlog_path, recorder.sidecar_path)
     if stats.autopilot_rebooted and "rebooted" not in str(summary.get("reason")):
         summary["reason"] = ("autopilot restarted (time_boot_ms started over; not re-arming or "

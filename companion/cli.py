@@ -62,8 +62,10 @@ def _add_run(sub: Any) -> None:
     )
     p.add_argument("--target", required=True, metavar="URL",
                    help="autopilot link: udp:HOST:PORT / udpin:HOST:PORT (listen), udpout:HOST:PORT")
-    p.add_argument("--config", default=str(DEFAULT_FLIGHT_CONFIG),
-                   help="TOML config (default configs/mock_case2.toml; PX4 SITL: configs/px4_sitl.toml)")
+    p.add_argument("--config", default=None,
+                   help="TOML config (PX4 SITL: configs/px4_sitl.toml; a real vehicle: a config "
+                   "with its `companion identify` profile); without it only the built-in mock "
+                   "is flown (configs/mock_case2.toml; detected by its AUTOPILOT_VERSION)")
     p.add_argument("--reference", choices=("follow-target", "local-position", "builtin"),
                    default="follow-target",
                    help="target reports: FOLLOW_TARGET or LOCAL_POSITION_NED of flight.target_sysid, "
@@ -321,10 +323,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     from companion.app import RunError, RunRequest, run_flight
     from companion.flight import FlightOptions
 
-    cfg = load_config(args.config)
+    cfg = load_config(args.config if args.config is not None else DEFAULT_FLIGHT_CONFIG)
     key, require = _signing_args(args)
     req = RunRequest(args.target, cfg, FlightOptions(reference=args.reference,
-                     duration_s=args.duration, settle_s=cfg.simulation.settle_s),
+                     duration_s=args.duration, settle_s=cfg.simulation.settle_s,
+                     mock_only=args.config is None),
                      args.log, reference_url=args.reference_link, verbose=not args.quiet,
                      signing_key=key, require_signed_telemetry=require)
     try:

@@ -238,7 +238,8 @@ class FlightLoop:
                 "thrust_norm": action.thrust_norm, "cause": action.cause}))
         elif isinstance(action, CommandAction):
             {"offboard": session.set_mode_offboard, "arm": session.arm,
-             "land": session.set_mode_land, "hold": session.set_mode_hold}[action.name](now)
+             "land": session.set_mode_land, "hold": session.set_mode_hold,
+             "version": session.request_autopilot_version}[action.name](now)
         elif isinstance(action, StepAction):
             self.last_signals = action.signals
             records.append(("step", {"t_s": action.t_s, "signals": action.signals}))

@@ -101,3 +101,50 @@ def test_stop_before_take_off_is_an_interruption() -> None:
     s.sample()
     s.feed(StopRequest("interrupted"))
     assert s.core.summary()["interrupted"] is True and not s.core.finished.ok
+
+
+# ---------------------------------------------------------------- no --config: the mock only
+MOCK_UID = int.from_bytes(b"MOCK", "big")
+
+
+def mock_only_script() -> Script:
+    return Script(FlightOptions(duration_s=1.0, settle_s=0.2, mock_only=True))
+
+
+def test_without_config_the_autopilot_version_is_asked_on_connect() -> None:
+    s = mock_only_script()
+    assert s.feed(ev.AutopilotConnected(1, 1))[0] == CommandAction("version")
+    assert "version" not in commands(Script())  # with a config nothing is asked
+    plain = Script()
+    plain.feed(ev.AutopilotConnected(1, 1))
+    assert commands(plain) == []
+
+
+def test_without_config_the_mock_is_flown() -> None:
+    s = mock_only_script()
+    s.feed(ev.AutopilotConnected(1, 1))
+    s.feed(ev.AutopilotVersion(MOCK_UID, 0x010E0000))
+    s.until(lambda a: a == CommandAction("offboard"))
+    assert s.core.refused is None
+
+
+def test_without_config_another_autopilot_is_refused_before_arming() -> None:
+    s = mock_only_script()
+    s.feed(ev.AutopilotConnected(1, 1))
+    s.feed(ev.AutopilotVersion(0x1234ABCD, 0x010E0000))
+    for _ in range(100):
+        s.sample()
+    assert commands(s) == ["version"] and s.core.phase == "done"
+    assert s.core.refused is not None and "0x1234abcd" in s.core.refused
+    assert "--config" in s.core.refused and "\n" not in s.core.refused
+
+
+def test_without_config_an_autopilot_that_does_not_answer_is_refused() -> None:
+    s = mock_only_script()
+    s.feed(ev.AutopilotConnected(1, 1))
+    for _ in range(400):  # 4 s > version_timeout_s (3 s)
+        s.sample()
+        if s.core.phase == "done":
+            break
+    assert commands(s) == ["version"]
+    assert s.core.refused is not None and "no AUTOPILOT_VERSION within 3 s" in s.core.refused

@@ -49,6 +49,7 @@ from companion.flight.commanding import CommandsMixin
 from companion.flight.flying import FlyingMixin
 from companion.flight.inputs import (
     Action,
+    CommandAction,
     FinishedAction,
     NoteAction,
     SetpointAction,
@@ -64,6 +65,7 @@ from companion.params import conditioner_params, controller_params, predictor_pa
 
 Vec3 = tuple[float, float, float]
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
+MOCK_UID = int.from_bytes(b"MOCK", "big")  # AUTOPILOT_VERSION.uid of sitl_mock
 PHASES = ("connect", "streams", "target", "entry", "offboard", "arming", "flying", "holding", "landing",
           "done")
 
@@ -84,6 +86,10 @@ class FlightOptions:
     climb_tolerance_m: float = 0.15  # climb done within this of the take-off point, m
     handover_m: float = 0.003  # approach reference this close to the target's: track, m
     handover_m_s: float = 0.02  # ... and this close in velocity, m/s
+    # the config is the mock's default (no --config): fly only an autopilot whose
+    # AUTOPILOT_VERSION says it is the built-in mock (uid b"MOCK"), asked for on connect
+    mock_only: bool = False
+    version_timeout_s: float = 3.0  # no AUTOPILOT_VERSION within this: not the mock, s
 
     def __post_init__(self) -> None:
         if self.reference not in ("follow-target", "local-position", "builtin"):
@@ -125,6 +131,9 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin):
         self.finished: FinishedAction | None = None
         self.interrupted = False  # a StopRequest (Ctrl-C / SIGTERM) came before the end
         self._target_wait_s: float | None = None  # autopilot time the wait for the target began
+        self.autopilot_uid: int | None = None  # AUTOPILOT_VERSION.uid, when asked (mock_only)
+        self._version_asked = False
+        self.refused: str | None = None  # mock_only and not the mock: the one-line reason
         self._att: ev.AttitudeQuaternion | None = None
         self._pos: ev.LocalPosition | None = None
         self._t_ms: int | None = None  # time_boot_ms of the last control step
@@ -170,6 +179,9 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin):
 
     # ================================================================ handlers
     def _on_connected(self, e: ev.AutopilotConnected, out: list[Action]) -> None:
+        if self.opt.mock_only and not self._version_asked:
+            self._version_asked = True
+            out.append(CommandAction("version"))
         if self.phase == "connect":
             self._go("streams", out, f"autopilot {e.sysid}/{e.compid} connected; waiting for "
                      "LOCAL_POSITION_NED and ATTITUDE_QUATERNION")
@@ -223,8 +235,29 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin):
         what = "LOCAL_POSITION_NED" if self.opt.reference == "local-position" else "FOLLOW_TARGET"
         return f"{what} (system {self.cfg.flight.target_sysid})"
 
+    def _on_version(self, e: ev.AutopilotVersion, out: list[Action]) -> None:
+        self.autopilot_uid = e.uid
+
+    def _not_the_mock(self, t: float, out: list[Action]) -> bool:
+        """``mock_only``: True while waiting for AUTOPILOT_VERSION, or (ending the run) when
+        it does not come or does not say mock: the default config is the mock's vehicle."""
+        if self.autopilot_uid == MOCK_UID:
+            return False
+        if self.autopilot_uid is None and \
+                t - (self._target_wait_s or t) < self.opt.version_timeout_s - 1e-9:
+            return True
+        seen = (f"no AUTOPILOT_VERSION within {self.opt.version_timeout_s:g} s"
+                if self.autopilot_uid is None else f"AUTOPILOT_VERSION uid {self.autopilot_uid:#x}")
+        self.refused = (f"no --config, and the autopilot is not the built-in mock ({seen}); the "
+                        "default config is the mock's vehicle: pass --config FILE (e.g. "
+                        "configs/px4_sitl.toml, or a config with your `companion identify` profile)")
+        self._finish(False, self.refused, out)
+        return True
+
     def _wait_for_target(self, t: float, out: list[Action]) -> None:
         """Phase ``target``: entry once the target has reported, the end after the timeout."""
+        if self.opt.mock_only and self._not_the_mock(t, out):
+            return
         if self.opt.reference == "builtin" or self.ref.has_reports:
             self._entry_start_s = t
             self._go("entry", out, f"streaming entry setpoints for {self.cfg.flight.entry_stream_s} s")
@@ -371,5 +404,6 @@ _HANDLERS: dict[str, Callable[[FlightCore, Any, list[Action]], None]] = {
     "ArmedChanged": FlightCore._on_armed,
     "LandedState": FlightCore._on_landed_state,
     "AutopilotRebooted": FlightCore._on_reboot,
+    "AutopilotVersion": FlightCore._on_version,
     "StopRequest": FlightCore._on_stop,
 }

@@ -38,7 +38,7 @@ class StopRequest:
 FlightInput = (
     ev.AutopilotConnected | ev.AutopilotLost | ev.LocalPosition | ev.AttitudeQuaternion
     | ev.TargetReport | ev.CommandAck | ev.CommandTimeout | ev.ModeChanged | ev.ArmedChanged
-    | ev.LandedState | ev.AutopilotRebooted | StopRequest
+    | ev.LandedState | ev.AutopilotRebooted | ev.AutopilotVersion | StopRequest
 )
 
 INPUT_TYPES: Mapping[str, type] = {
@@ -46,7 +46,7 @@ INPUT_TYPES: Mapping[str, type] = {
     for cls in (
         ev.AutopilotConnected, ev.AutopilotLost, ev.LocalPosition, ev.AttitudeQuaternion,
         ev.TargetReport, ev.CommandAck, ev.CommandTimeout, ev.ModeChanged, ev.ArmedChanged,
-        ev.LandedState, ev.AutopilotRebooted, StopRequest,
+        ev.LandedState, ev.AutopilotRebooted, ev.AutopilotVersion, StopRequest,
     )
 }
 
@@ -87,7 +87,8 @@ class SetpointAction(NamedTuple):
 
 class CommandAction(NamedTuple):
     """A command for the session: "offboard" (DO_SET_MODE 1, 6), "arm", "land" (1, 4, 6),
-    "hold" (1, 4, 3: AUTO.LOITER, after a safety trip)."""
+    "hold" (1, 4, 3: AUTO.LOITER, after a safety trip), "version" (REQUEST_MESSAGE
+    AUTOPILOT_VERSION: is it the mock?)."""
 
     name: str
 

@@ -268,6 +268,15 @@ class LinkWarning:
     detail: str
 
 
+@dataclass(frozen=True, slots=True)
+class AutopilotVersion:
+    """AUTOPILOT_VERSION of the autopilot (asked for with MAV_CMD_REQUEST_MESSAGE 148):
+    ``uid`` tells the built-in mock (b"MOCK") from a real PX4."""
+
+    uid: int
+    flight_sw_version: int
+
+
 Event = (
     AutopilotConnected
     | AutopilotLost
@@ -283,5 +292,6 @@ Event = (
     | HomePosition
     | GpsOrigin
     | AutopilotRebooted
+    | AutopilotVersion
     | LinkWarning
 )

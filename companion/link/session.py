@@ -49,6 +49,7 @@ from companion.link.session_config import (
     MAV_AUTOPILOT_INVALID,
     MAV_CMD_COMPONENT_ARM_DISARM,
     MAV_CMD_DO_SET_MODE,
+    MAV_CMD_REQUEST_MESSAGE,
     MAV_CMD_SET_MESSAGE_INTERVAL,
     MAV_STATE_ACTIVE,
     MAV_TYPE_GCS,
@@ -170,6 +171,12 @@ class OffboardSession:
         """DO_SET_MODE (1, 4, 3): AUTO.LOITER (PX4's Hold)."""
         params = px4.do_set_mode_params(px4.MAIN_AUTO, px4.SUB_AUTO_LOITER)
         self._command(MAV_CMD_DO_SET_MODE, params, now_s)
+
+    def request_autopilot_version(self, now_s: float | None = None) -> None:
+        """MAV_CMD_REQUEST_MESSAGE (148): the autopilot answers AUTOPILOT_VERSION (an
+        :class:`~companion.link.events.AutopilotVersion` event)."""
+        self._command(MAV_CMD_REQUEST_MESSAGE,
+                      (float(dialect.MAVLINK_MSG_ID_AUTOPILOT_VERSION),), now_s)
 
     def send_attitude_target(
         self,
@@ -463,6 +470,9 @@ class OffboardSession:
     def _on_home(self, msg: Any, now_s: float) -> None:
         self._vehicle_update(self.vehicle.on_home, msg, "invalid_home_position")
 
+    def _on_autopilot_version(self, msg: Any, now_s: float) -> None:
+        self._events.append(ev.AutopilotVersion(int(msg.uid), int(msg.flight_sw_version)))
+
     def _vehicle_update(self, update: Callable[[Any], list[ev.Event]], msg: Any, bad: str) -> None:
         try:
             self._events.extend(update(msg))
@@ -492,5 +502,6 @@ _AUTOPILOT_HANDLERS: Mapping[str, Callable[[OffboardSession, Any, float], None]]
         "EXTENDED_SYS_STATE": OffboardSession._on_extended_sys_state,
         "GPS_GLOBAL_ORIGIN": OffboardSession._on_gps_origin,
         "HOME_POSITION": OffboardSession._on_home,
+        "AUTOPILOT_VERSION": OffboardSession._on_autopilot_version,
     }
 )
