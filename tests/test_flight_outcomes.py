@@ -134,7 +134,7 @@ def test_without_config_another_autopilot_is_refused_before_arming() -> None:
     s.feed(ev.AutopilotVersion(0x1234ABCD, 0x010E0000))
     for _ in range(100):
         s.sample()
-    assert commands(s) == ["version"] and s.core.phase == "done"
+    assert commands(s) == ["version"] and s.core.phase == "done"  # refused at once
     assert s.core.refused is not None and "0x1234abcd" in s.core.refused
     assert "--config" in s.core.refused and "\n" not in s.core.refused
 
@@ -142,9 +142,20 @@ def test_without_config_another_autopilot_is_refused_before_arming() -> None:
 def test_without_config_an_autopilot_that_does_not_answer_is_refused() -> None:
     s = mock_only_script()
     s.feed(ev.AutopilotConnected(1, 1))
-    for _ in range(400):  # 4 s > version_timeout_s (3 s)
+    for _ in range(700):  # 7 s > version_timeout_s (5 s)
         s.sample()
         if s.core.phase == "done":
             break
-    assert commands(s) == ["version"]
-    assert s.core.refused is not None and "no AUTOPILOT_VERSION within 3 s" in s.core.refused
+    assert set(commands(s)) == {"version"} and len(commands(s)) == 5  # asked again each second
+    assert s.core.refused is not None and "no AUTOPILOT_VERSION within 5 s" in s.core.refused
+
+
+def test_without_config_a_lost_answer_is_asked_again_and_the_mock_flown() -> None:
+    s = mock_only_script()
+    s.feed(ev.AutopilotConnected(1, 1))
+    for _ in range(150):  # 1.5 s: the first answer was lost
+        s.sample()
+    assert commands(s) == ["version", "version"]
+    s.feed(ev.AutopilotVersion(MOCK_UID, 0x010E0000))
+    s.until(lambda a: a == CommandAction("offboard"))
+    assert s.core.refused is None

@@ -89,7 +89,8 @@ class FlightOptions:
     # the config is the mock's default (no --config): fly only an autopilot whose
     # AUTOPILOT_VERSION says it is the built-in mock (uid b"MOCK"), asked for on connect
     mock_only: bool = False
-    version_timeout_s: float = 3.0  # no AUTOPILOT_VERSION within this: not the mock, s
+    version_timeout_s: float = 5.0  # no AUTOPILOT_VERSION within this: not the mock, s
+    version_retry_s: float = 1.0  # asked again this often meanwhile (a lossy link), s
 
     def __post_init__(self) -> None:
         if self.reference not in ("follow-target", "local-position", "builtin"):
@@ -133,6 +134,7 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin):
         self._target_wait_s: float | None = None  # autopilot time the wait for the target began
         self.autopilot_uid: int | None = None  # AUTOPILOT_VERSION.uid, when asked (mock_only)
         self._version_asked = False
+        self._version_asked_s: float | None = None  # autopilot time of the last ask, s
         self.refused: str | None = None  # mock_only and not the mock: the one-line reason
         self._att: ev.AttitudeQuaternion | None = None
         self._pos: ev.LocalPosition | None = None
@@ -245,6 +247,11 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin):
             return False
         if self.autopilot_uid is None and \
                 t - (self._target_wait_s or t) < self.opt.version_timeout_s - 1e-9:
+            if self._version_asked_s is None:
+                self._version_asked_s = t
+            elif t - self._version_asked_s >= self.opt.version_retry_s - 1e-9:
+                self._version_asked_s = t  # the answer (or the request) may have been lost
+                out.append(CommandAction("version"))
             return True
         seen = (f"no AUTOPILOT_VERSION within {self.opt.version_timeout_s:g} s"
                 if self.autopilot_uid is None else f"AUTOPILOT_VERSION uid {self.autopilot_uid:#x}")
