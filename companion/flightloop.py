@@ -138,7 +138,8 @@ class FlightLoop:
                 if self._check_timeouts(loop.time() - self.t0_s):
                     break
             finished = self.core.finished
-            if finished is not None and not finished.ok and not self.stats.autopilot_rebooted:
+            if finished is not None and not finished.ok and not self.stats.autopilot_rebooted \
+                    and not getattr(self.core, "landed", False):  # landed: no restart to tell
                 await _watch_for_reboot(self.link, self.session, self.stats, self.say)
         finally:
             for task in pumps:

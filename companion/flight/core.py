@@ -47,6 +47,7 @@ from companion.flight.approach import (
 )
 from companion.flight.commanding import CommandsMixin
 from companion.flight.flying import FlyingMixin
+from companion.flight.gates import GatesMixin
 from companion.flight.inputs import (
     Action,
     CommandAction,
@@ -65,7 +66,6 @@ from companion.params import conditioner_params, controller_params, predictor_pa
 
 Vec3 = tuple[float, float, float]
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
-MOCK_UID = int.from_bytes(b"MOCK", "big")  # AUTOPILOT_VERSION.uid of sitl_mock
 PHASES = ("connect", "streams", "target", "entry", "offboard", "arming", "flying", "holding", "landing",
           "done")
 
@@ -100,7 +100,7 @@ class FlightOptions:
             raise ValueError(f"--duration must be > 0, got {self.duration_s}")
 
 
-class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin):
+class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin, GatesMixin):
     """See the module docstring; ``feed`` is the only input, actions the only output."""
 
     def __init__(self, cfg: Config, options: FlightOptions) -> None:
@@ -233,45 +233,6 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin):
                 and t - self._land_t_s > self.cfg.flight.land_timeout_s:
             self._finish(False, f"no disarm within {self.cfg.flight.land_timeout_s} s of AUTO.LAND", out)
 
-    def _report_kind(self) -> str:
-        what = "LOCAL_POSITION_NED" if self.opt.reference == "local-position" else "FOLLOW_TARGET"
-        return f"{what} (system {self.cfg.flight.target_sysid})"
-
-    def _on_version(self, e: ev.AutopilotVersion, out: list[Action]) -> None:
-        self.autopilot_uid = e.uid
-
-    def _not_the_mock(self, t: float, out: list[Action]) -> bool:
-        """``mock_only``: True while waiting for AUTOPILOT_VERSION, or (ending the run) when
-        it does not come or does not say mock: the default config is the mock's vehicle."""
-        if self.autopilot_uid == MOCK_UID:
-            return False
-        if self.autopilot_uid is None and \
-                t - (self._target_wait_s or t) < self.opt.version_timeout_s - 1e-9:
-            if self._version_asked_s is None:
-                self._version_asked_s = t
-            elif t - self._version_asked_s >= self.opt.version_retry_s - 1e-9:
-                self._version_asked_s = t  # the answer (or the request) may have been lost
-                out.append(CommandAction("version"))
-            return True
-        seen = (f"no AUTOPILOT_VERSION within {self.opt.version_timeout_s:g} s"
-                if self.autopilot_uid is None else f"AUTOPILOT_VERSION uid {self.autopilot_uid:#x}")
-        self.refused = (f"no --config, and the autopilot is not the built-in mock ({seen}); the "
-                        "default config is the mock's vehicle: pass --config FILE (e.g. "
-                        "configs/px4_sitl.toml, or a config with your `companion identify` profile)")
-        self._finish(False, self.refused, out)
-        return True
-
-    def _wait_for_target(self, t: float, out: list[Action]) -> None:
-        """Phase ``target``: entry once the target has reported, the end after the timeout."""
-        if self.opt.mock_only and self._not_the_mock(t, out):
-            return
-        if self.opt.reference == "builtin" or self.ref.has_reports:
-            self._entry_start_s = t
-            self._go("entry", out, f"streaming entry setpoints for {self.cfg.flight.entry_stream_s} s")
-        elif t - (self._target_wait_s or t) >= self.cfg.flight.target_timeout_s - 1e-9:
-            self._finish(False, f"no target reports ({self._report_kind()}) within "
-                         f"{self.cfg.flight.target_timeout_s:g} s: not arming", out)
-
     def _on_mode(self, e: ev.ModeChanged, out: list[Action]) -> None:
         self.mode = e.mode
         out.append(NoteAction("mode", f"mode {e.previous} -> {e.mode}"))
@@ -334,15 +295,6 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin):
             self._finish(False, f"stopped before take-off ({e.reason})", out)
 
     # ================================================================ helpers
-    def _incomplete(self) -> str | None:
-        """Why a flight that landed is no success (None: it is one).  A subclass with another
-        mission (companion/identify/mission.py) says what its own success is."""
-        if self.interrupted:
-            return "interrupted before the mission was done"
-        if self._t_track_s is None:
-            return "it never tracked the target"
-        return None
-
     def _clock(self, time_boot_ms: int) -> None:
         t = time_boot_ms / 1000.0
         if self._t_s is None or t > self._t_s:
