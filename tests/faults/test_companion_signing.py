@@ -126,7 +126,10 @@ def test_wrong_key_is_refused_by_the_mock_and_reported_in_one_line(tmp_path: Pat
 def test_unsigned_companion_commands_are_refused_by_a_signing_mock(tmp_path: Path) -> None:
     mock = start_mock("--speed", "4", "--signing-key", str(_key_file(tmp_path, KEY)))
     try:
+        # --config: without it the run would stop earlier, at the AUTOPILOT_VERSION the mock
+        # never sends an unsigned asker (tests/integration/test_run_needs_config.py)
         proc = companion("run", "--target", f"udpin:127.0.0.1:{mock.onboard_remote}",
+                         "--config", str(ROOT / "configs" / "mock_case2.toml"),
                          "--duration", "3", "--log", str(tmp_path / "log"), "--json", "--quiet")
     finally:
         _out, err = mock.stop()

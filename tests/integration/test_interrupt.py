@@ -50,7 +50,7 @@ def interrupt_when_tracking(args: list[str], timeout_s: float = 150.0) -> tuple[
 
 
 def test_ctrl_c_on_demo_lands_with_the_mock_alive_and_exits_130(tmp_path: Path) -> None:
-    rc, out, err = interrupt_when_tracking(["demo", "--duration", "60", "--speed", "2",
+    rc, out, err = interrupt_when_tracking(["demo", "--duration", "60", "--speed", "1",
                                             "--log", str(tmp_path), "--json"])
     assert rc == 130, err[-3000:]
     assert "Traceback" not in err
@@ -61,7 +61,7 @@ def test_ctrl_c_on_demo_lands_with_the_mock_alive_and_exits_130(tmp_path: Path) 
 
 
 def test_ctrl_c_on_run_lands_and_exits_130(tmp_path: Path) -> None:
-    mock = start_mock("--speed", "2", "--seed", "1", "--target-rate", "20")
+    mock = start_mock("--speed", "1", "--seed", "1", "--target-rate", "20")
     try:
         rc, out, err = interrupt_when_tracking(["run", "--target",
                                                 f"udpin:127.0.0.1:{mock.onboard_remote}",

@@ -23,7 +23,7 @@ def short_wait_config(tmp_path: Path) -> Path:
 
 def test_no_target_no_arming_one_line_exit_1(tmp_path: Path) -> None:
     truth = tmp_path / "truth.jsonl"
-    mock = start_mock("--speed", "2", "--no-target", "--truth", str(truth))
+    mock = start_mock("--speed", "1", "--no-target", "--truth", str(truth))
     try:
         proc = companion("run", "--target", f"udpin:127.0.0.1:{mock.onboard_remote}",
                          "--config", str(short_wait_config(tmp_path)), "--log", str(tmp_path),
@@ -42,7 +42,7 @@ def test_no_target_no_arming_one_line_exit_1(tmp_path: Path) -> None:
 
 
 def test_builtin_reference_flies_without_a_target(tmp_path: Path) -> None:
-    mock = start_mock("--speed", "2", "--no-target")
+    mock = start_mock("--speed", "1", "--no-target")
     try:
         proc = companion("run", "--target", f"udpin:127.0.0.1:{mock.onboard_remote}",
                          "--reference", "builtin", "--duration", "2", "--log", str(tmp_path),

@@ -75,7 +75,7 @@ def test_without_config_another_autopilot_is_refused_in_one_line(tmp_path: Path)
     from sitl_mock.launch import free_udp_ports
 
     truth = tmp_path / "truth.jsonl"
-    mock = start_mock("--speed", "2", "--truth", str(truth))
+    mock = start_mock("--speed", "1", "--truth", str(truth))
     companion_port = free_udp_ports(1)[0]
     try:
         with UidRewriter(mock.onboard_remote, companion_port) as fwd:
@@ -96,7 +96,7 @@ def test_with_a_config_that_autopilot_is_flown(tmp_path: Path) -> None:
     from sitl_mock.launch import free_udp_ports
 
     cfg = Path(__file__).resolve().parents[2] / "configs" / "mock_case2.toml"
-    mock = start_mock("--speed", "2", "--target-rate", "20")
+    mock = start_mock("--speed", "1", "--target-rate", "20")
     companion_port = free_udp_ports(1)[0]
     try:
         with UidRewriter(mock.onboard_remote, companion_port):
