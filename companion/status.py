@@ -25,6 +25,9 @@ TTY_PERIOD_S = 0.1  # in-place redraws at most this often (wall), s
 PLAIN_PERIOD_S = 1.0  # one plain line this often when stderr is no terminal (wall), s
 RATE_WINDOW_S = 2.0  # setpoints per second over this sliding window (wall), s
 CLEAR = "\r\x1b[K"  # carriage return + erase to the end of the line (ANSI)
+# the flight core's waiting phases, said as what they wait for
+PHASE_TEXT = {"connect": "waiting for the autopilot", "streams": "waiting for its state stream",
+              "target": "waiting for the target"}
 
 
 def format_status(fields: Mapping[str, Any]) -> str:
@@ -63,7 +66,7 @@ def loop_fields(loop: Any) -> dict[str, Any]:
     """The status fields of a :class:`companion.flightloop.FlightLoop` now (no rate: see
     :class:`StatusLine`)."""
     core = loop.core
-    phase = core.phase
+    phase = PHASE_TEXT.get(core.phase, core.phase)
     if phase == "flying" and core.sub_phase:
         phase = f"flying/{core.sub_phase}"
     fields: dict[str, Any] = {"phase": phase, "mode": core.mode}

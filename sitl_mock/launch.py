@@ -113,13 +113,17 @@ def _start_once(extra: tuple[str, ...], timeout_s: float, own_session: bool = Fa
     mp = MockProcess(proc, ob, gcs, ob_remote, gcs_remote, stderr_file=err_file)
     deadline = time.monotonic() + timeout_s
     assert proc.stdout is not None
-    while time.monotonic() < deadline:
-        line = proc.stdout.readline()
-        if line.startswith("sitl-mock ready "):
-            mp.ready = json.loads(line[len("sitl-mock ready "):])
-            return mp
-        if not line and proc.poll() is not None:
-            break
+    try:
+        while time.monotonic() < deadline:
+            line = proc.stdout.readline()
+            if line.startswith("sitl-mock ready "):
+                mp.ready = json.loads(line[len("sitl-mock ready "):])
+                return mp
+            if not line and proc.poll() is not None:
+                break
+    except BaseException:  # Ctrl-C while starting: a mock in its own session would outlive us
+        mp.stop()
+        raise
     _, err = mp.stop()
     if "already in use" in err:
         raise _PortRace(err)

@@ -70,3 +70,9 @@ def test_loop_fields_read_the_core_the_last_step_and_the_hook() -> None:
     f = loop_fields(loop)
     assert f["phase"] == "flying/track" and f["mode"] == "OFFBOARD"
     assert abs(f["error_m"] - 0.05) < 1e-12 and f["delay_ms"] == 8.0
+
+
+def test_waiting_phases_say_what_they_wait_for() -> None:
+    core = SimpleNamespace(phase="target", sub_phase="", mode="HOLD")
+    loop = SimpleNamespace(core=core, last_signals=None, status_extra={})
+    assert format_status(loop_fields(loop)) == "waiting for the target, mode HOLD"

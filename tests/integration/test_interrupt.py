@@ -76,3 +76,49 @@ def test_ctrl_c_on_run_lands_and_exits_130(tmp_path: Path) -> None:
     # stderr is a pipe here: the status line comes as plain periodic lines, not redrawn
     plain = [ln for ln in err.splitlines() if ln.startswith("companion: status flying/")]
     assert plain and "\r" not in err
+
+
+def _processes_with(text: str) -> list[int]:
+    """Pids whose command line contains ``text`` (Linux /proc)."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:
+            continue
+        if text in cmdline:
+            pids.append(int(entry.name))
+    return pids
+
+
+def test_ctrl_c_while_the_demo_starts_its_mock_leaves_no_mock_behind(tmp_path: Path) -> None:
+    import time
+
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    proc = subprocess.Popen([sys.executable, "-m", "companion", "demo", "--log", str(tmp_path)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                            cwd=str(ROOT), start_new_session=True)
+    marker = f"{tmp_path}/demo-"  # the mock's --truth file lies in the log folder
+    try:
+        deadline = time.monotonic() + 60.0
+        while not _processes_with(marker) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert _processes_with(marker), "the demo never started its mock"
+        os.killpg(proc.pid, signal.SIGINT)  # the mock is starting (or just started)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, err[-2000:]
+    assert "Traceback" not in err
+    deadline = time.monotonic() + 20.0
+    while _processes_with(marker) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    left = _processes_with(marker)
+    for pid in left:  # do not leave it running whatever the verdict
+        os.kill(pid, signal.SIGKILL)
+    assert not left, "the mock outlived the interrupted demo"
