@@ -146,14 +146,14 @@ def test_without_config_an_autopilot_that_does_not_answer_is_refused() -> None:
         s.sample()
         if s.core.phase == "done":
             break
-    assert set(commands(s)) == {"version"} and len(commands(s)) == 5  # asked again each second
+    assert set(commands(s)) == {"version"} and len(commands(s)) == 10  # again every 0.5 s
     assert s.core.refused is not None and "no AUTOPILOT_VERSION within 5 s" in s.core.refused
 
 
 def test_without_config_a_lost_answer_is_asked_again_and_the_mock_flown() -> None:
     s = mock_only_script()
     s.feed(ev.AutopilotConnected(1, 1))
-    for _ in range(150):  # 1.5 s: the first answer was lost
+    for _ in range(70):  # 0.7 s: the first answer was lost
         s.sample()
     assert commands(s) == ["version", "version"]
     s.feed(ev.AutopilotVersion(MOCK_UID, 0x010E0000))

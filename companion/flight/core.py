@@ -90,7 +90,7 @@ class FlightOptions:
     # AUTOPILOT_VERSION says it is the built-in mock (uid b"MOCK"), asked for on connect
     mock_only: bool = False
     version_timeout_s: float = 5.0  # no AUTOPILOT_VERSION within this: not the mock, s
-    version_retry_s: float = 1.0  # asked again this often meanwhile (a lossy link), s
+    version_retry_s: float = 0.5  # asked again this often meanwhile (a lossy link loses some), s
 
     def __post_init__(self) -> None:
         if self.reference not in ("follow-target", "local-position", "builtin"):

@@ -6,7 +6,7 @@
   not armed, not ok.  ``--reference builtin`` needs no target.
 * ``FlightOptions.mock_only`` (``companion run`` without ``--config``: the config is the mock's
   vehicle): the autopilot must say it is the built-in mock in its AUTOPILOT_VERSION (uid
-  b"MOCK"); asked on connect and again every ``version_retry_s``; another uid, or none within
+  b"MOCK"); asked on connect and again every ``version_retry_s`` (0.5 s); another uid, or none within
   ``version_timeout_s``, ends the run before arming with :attr:`refused`, one line.
 * success: a flight that landed is ``ok`` only when it tracked and was not interrupted.
 """
