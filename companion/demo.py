@@ -60,7 +60,7 @@ def run_demo(duration_s: float, speed: float, log_dir: Path, verbose: bool,
     mock_args += DEMO_TRANSPORTS[transport]
     mock = start_mock("--speed", f"{speed:g}", "--seed", str(seed), "--truth", str(truth),
                       "--target-rate", f"{target_rate_hz:g}", "--target-noise", f"{TARGET_NOISE_M:g}",
-                      *mock_args)
+                      *mock_args, own_session=True)  # a Ctrl-C lands: the mock must outlive it
     emulator = None
     try:
         companion_port = mock.onboard_remote

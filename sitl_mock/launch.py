@@ -83,14 +83,18 @@ def stop_child(proc: subprocess.Popen, timeout_s: float = 10.0) -> str:
     return out or ""
 
 
-def start_mock(*extra: str, timeout_s: float = 20.0, attempts: int = 3) -> MockProcess:
+def start_mock(*extra: str, timeout_s: float = 20.0, attempts: int = 3,
+               own_session: bool = False) -> MockProcess:
     """Start ``python -m sitl_mock`` on free ports; wait for its ready line.
 
     The ports were free when picked; if another process takes one before the mock binds it, the
-    mock exits with its one-line "already in use" error and this tries again with new ports."""
+    mock exits with its one-line "already in use" error and this tries again with new ports.
+    ``own_session``: the mock runs in a session (and process group) of its own, so a Ctrl-C at
+    the terminal (SIGINT to the whole foreground group) does not reach it: ``companion demo``
+    needs the vehicle to outlive its own landing, and stops it with :meth:`MockProcess.stop`."""
     for attempt in range(attempts):
         try:
-            return _start_once(extra, timeout_s)
+            return _start_once(extra, timeout_s, own_session)
         except _PortRace:
             if attempt == attempts - 1:
                 raise AssertionError("sitl-mock: ports kept being taken") from None
@@ -101,7 +105,7 @@ class _PortRace(Exception):
     pass
 
 
-def _start_once(extra: tuple[str, ...], timeout_s: float) -> MockProcess:
+def _start_once(extra: tuple[str, ...], timeout_s: float, own_session: bool = False) -> MockProcess:
     ob, gcs, ob_remote, gcs_remote = free_udp_ports(4)
     env = dict(os.environ)
     env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
@@ -111,17 +115,21 @@ def _start_once(extra: tuple[str, ...], timeout_s: float) -> MockProcess:
            "--status-interval", "0", *extra]
     err_file = tempfile.TemporaryFile(mode="w+", encoding="utf-8")
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=err_file, text=True,
-                            env=env)  # the caller's folder: its relative paths stay its own
+                            env=env, start_new_session=own_session)  # the caller's folder: its relative paths stay its own
     mp = MockProcess(proc, ob, gcs, ob_remote, gcs_remote, stderr_file=err_file)
     deadline = time.monotonic() + timeout_s
     assert proc.stdout is not None
-    while time.monotonic() < deadline:
-        line = proc.stdout.readline()
-        if line.startswith("sitl-mock ready "):
-            mp.ready = json.loads(line[len("sitl-mock ready "):])
-            return mp
-        if not line and proc.poll() is not None:
-            break
+    try:
+        while time.monotonic() < deadline:
+            line = proc.stdout.readline()
+            if line.startswith("sitl-mock ready "):
+                mp.ready = json.loads(line[len("sitl-mock ready "):])
+                return mp
+            if not line and proc.poll() is not None:
+                break
+    except BaseException:  # Ctrl-C while starting: a mock in its own session would outlive us
+        mp.stop()
+        raise
     _, err = mp.stop()
     if "already in use" in err:
         raise _PortRace(err)

@@ -72,8 +72,8 @@ def test_every_shipped_name_loads_as_what_it_is():
     the rest are bases another shipped config extends (an identified vehicle profile)."""
     import tomllib
 
-    from sitl_mock.config import load_config as load_mock_config
     from companion.linkemu.profile import load_profile
+    from sitl_mock.config import load_config as load_mock_config
 
     names = config_files.shipped_names()
     assert {"mock_case2", "px4_sitl", "mock", "mock_px4sih"} <= set(names)

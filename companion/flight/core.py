@@ -2,13 +2,16 @@
 
 Fed with the session's events (``feed(event) -> actions``), it owns the phases
 
-    connect -> streams -> entry -> offboard -> arming -> flying (climb, approach, track)
-    -> landing -> done
+    connect -> streams -> target -> entry -> offboard -> arming -> flying (climb, approach,
+    track) -> landing -> done
 
 and returns actions (setpoints, commands, step records, notes, the end).  It never reads a
 clock: every time is the autopilot's (time_boot_ms of the newest state sample), so the app, the
 tests and replay --verify run the same lines on the same inputs and get the same setpoints.
 
+* target: nothing is armed before the target has reported (``flight.target_timeout_s`` of
+  autopilot time from the first state sample; then the run ends, not armed, not ok);
+  ``--reference builtin`` needs no target and skips it.
 * entry: setpoints (zero rates, zero thrust; cause ``entry``) every ``entry_period_s`` for
   ``flight.entry_stream_s``, then DO_SET_MODE OFFBOARD (1, 6); once in OFFBOARD, arm.  "In
   OFFBOARD" and "armed" are what PX4's ACCEPTED COMMAND_ACK or its heartbeat says, whichever comes
@@ -22,6 +25,8 @@ tests and replay --verify run the same lines on the same inputs and get the same
   the step says ``transmit`` (or, as a last guard, when the link has been silent for
   ``trigger.max_silence_s`` of autopilot time: the held command again, cause ``keepalive``).
 * after ``duration_s`` of tracking, or a StopRequest: AUTO.LAND (1, 4, 6), wait for the disarm.
+  Only a flight that tracked and was not interrupted ends ``ok``: landing after an approach that
+  never met the target, or after a StopRequest (``interrupted``), is not a success.
 * leaving OFFBOARD uncommanded (a failsafe) or a reboot: transmitting stops, nothing is commanded
   again (no re-arm, no OFFBOARD re-entry); the run ends and says why.
 """
@@ -42,9 +47,11 @@ from companion.flight.approach import (
 )
 from companion.flight.commanding import CommandsMixin
 from companion.flight.flying import FlyingMixin
+from companion.flight.gates import GatesMixin
 from companion.flight.inputs import (
     Action,
     ClockTick,
+    CommandAction,
     FinishedAction,
     NoteAction,
     SetpointAction,
@@ -60,7 +67,7 @@ from companion.params import conditioner_params, controller_params, predictor_pa
 
 Vec3 = tuple[float, float, float]
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
-PHASES = ("connect", "streams", "entry", "offboard", "arming", "flying", "holding", "landing",
+PHASES = ("connect", "streams", "target", "entry", "offboard", "arming", "flying", "holding", "landing",
           "done")
 
 
@@ -80,6 +87,11 @@ class FlightOptions:
     climb_tolerance_m: float = 0.15  # climb done within this of the take-off point, m
     handover_m: float = 0.003  # approach reference this close to the target's: track, m
     handover_m_s: float = 0.02  # ... and this close in velocity, m/s
+    # the config is the mock's default (no --config): fly only an autopilot whose
+    # AUTOPILOT_VERSION says it is the built-in mock (uid b"MOCK"), asked for on connect
+    mock_only: bool = False
+    version_timeout_s: float = 5.0  # no AUTOPILOT_VERSION within this: not the mock, s
+    version_retry_s: float = 0.5  # asked again this often meanwhile (a lossy link loses some), s
 
     def __post_init__(self) -> None:
         if self.reference not in ("follow-target", "local-position", "builtin"):
@@ -89,7 +101,7 @@ class FlightOptions:
             raise ValueError(f"--duration must be > 0, got {self.duration_s}")
 
 
-class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin):
+class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin, GatesMixin):
     """See the module docstring; ``feed`` is the only input, actions the only output."""
 
     def __init__(self, cfg: Config, options: FlightOptions) -> None:
@@ -119,6 +131,12 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin):
         self.armed = False
         self.mode: str | None = None
         self.finished: FinishedAction | None = None
+        self.interrupted = False  # a StopRequest (Ctrl-C / SIGTERM) came before the end
+        self._target_wait_s: float | None = None  # autopilot time the wait for the target began
+        self.autopilot_uid: int | None = None  # AUTOPILOT_VERSION.uid, when asked (mock_only)
+        self._version_asked = False
+        self._version_asked_s: float | None = None  # autopilot time of the last ask, s
+        self.refused: str | None = None  # mock_only and not the mock: the one-line reason
         self._att: ev.AttitudeQuaternion | None = None
         self._pos: ev.LocalPosition | None = None
         self._t_ms: int | None = None  # time_boot_ms of the last control step
@@ -169,6 +187,9 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin):
 
     # ================================================================ handlers
     def _on_connected(self, e: ev.AutopilotConnected, out: list[Action]) -> None:
+        if self.opt.mock_only and not self._version_asked:
+            self._version_asked = True
+            out.append(CommandAction("version"))
         if self.phase == "connect":
             self._go("streams", out, f"autopilot {e.sysid}/{e.compid} connected; waiting for "
                      "LOCAL_POSITION_NED and ATTITUDE_QUATERNION")
@@ -211,8 +232,14 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin):
         self._retry_due(t, out)
         self._confirm_due(t, out)
         if self.phase == "streams" and self._att is not None:
-            self._entry_start_s = t
-            self._go("entry", out, f"streaming entry setpoints for {self.cfg.flight.entry_stream_s} s")
+            self._target_wait_s = t
+            if self.opt.reference == "builtin":
+                self.phase = "target"
+            else:
+                self._go("target", out, f"waiting up to {self.cfg.flight.target_timeout_s:g} s "
+                         f"for the target's {self._report_kind()} reports before arming")
+        if self.phase == "target":
+            self._wait_for_target(t, out)
         if self.phase in ("entry", "offboard", "arming"):
             self._entry_setpoint(t, out)
             if self.phase == "entry" and t - (self._entry_start_s or t) >= \
@@ -264,7 +291,9 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin):
             self._go("flying", out, "armed; taking off")
         elif not e.armed and self.phase == "landing":
             self.landed = True
-            self._finish(True, "landed and disarmed", out)
+            short = self._incomplete()
+            self._finish(short is None, "landed and disarmed" + (f", but {short}" if short else ""),
+                         out)
         elif not e.armed and self.phase == "flying":
             self._finish(False, "disarmed in flight by the autopilot", out)
 
@@ -277,6 +306,8 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin):
                      "OFFBOARD", out)
 
     def _on_stop(self, e: StopRequest, out: list[Action]) -> None:
+        if self.phase != "landing":  # a stop while landing after the mission changes nothing
+            self.interrupted = True
         if self.phase in ("flying", "arming", "offboard") and (self.armed or self.phase == "flying"):
             self._land(f"stop requested ({e.reason})", out)
         elif self.phase != "landing":
@@ -333,6 +364,7 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin):
         s = self.metrics.summary()
         s.update({"offboard_failsafes": self.offboard_failsafes, "landed": self.landed,
                   "phase": self.phase, "reason": self.finished.reason if self.finished else None,
+                  "interrupted": self.interrupted,
                   "reports_used": self.ref.reports_used, "max_tilt_deg": self.max_tilt_deg,
                   "safety_trip": self.trip.reason if self.trip else None})
         return s
@@ -351,5 +383,6 @@ _HANDLERS: dict[str, Callable[[FlightCore, Any, list[Action]], None]] = {
     "ArmedChanged": FlightCore._on_armed,
     "LandedState": FlightCore._on_landed_state,
     "AutopilotRebooted": FlightCore._on_reboot,
+    "AutopilotVersion": FlightCore._on_version,
     "StopRequest": FlightCore._on_stop,
 }
