@@ -41,6 +41,12 @@ from companion.io.links import Link, LinkOpenError, open_link, parse_link_url
 from companion.io.stream import StreamLink
 from companion.link import events as ev
 from companion.link.codec import signing_timestamp_10us
+from companion.link.downlink import (
+    DownlinkPlan,
+    LinkBudgetError,
+    plan_downlink,
+    reserved_setpoints_hz,
+)
 from companion.link.session import OffboardSession, SessionConfig
 from companion.link.session_config import DEFAULT_STREAMS_US, FAST_STREAMS
 from companion.status import StatusLine
@@ -101,14 +107,32 @@ class RunRequest:
             raise ValueError(f"signing link id must be in 0..255, got {self.signing_link_id}")
 
 
-def session_config(cfg: Config) -> SessionConfig:
+def downlink_plan(cfg: Config, signed: bool = False) -> DownlinkPlan | None:
+    """The streams that fit ``[link]`` (companion/link/downlink.py); None without a capacity.
+
+    Raises LinkBudgetError (a ValueError, one line) when the flight cannot fit at all."""
+    lk = cfg.link
+    if not lk.capacity_bytes_s > 0:
+        return None
+    tr = cfg.trigger
+    return plan_downlink(lk.capacity_bytes_s, lk.max_share, cfg.flight.state_stream_hz,
+                         1.0 / cfg.flight.dt_max_s,
+                         reserved_setpoints_hz(tr.transmit, tr.periodic_hz, lk.uplink_setpoints_hz),
+                         lk.timesync_period_s, lk.other_downlink_bytes_s, signed)
+
+
+def session_config(cfg: Config, plan: DownlinkPlan | None = None) -> SessionConfig:
     """The session for this config: PX4 ids, the target's system id, streams, the rate limit."""
     lim = cfg.limits.rate_max_rad_s
     fast_us = round(1e6 / cfg.flight.state_stream_hz)
     streams = tuple((m, fast_us if m in FAST_STREAMS else us) for m, us in DEFAULT_STREAMS_US)
-    return SessionConfig(target_sysid=cfg.flight.target_sysid,
-                         streams_us=streams,  # + SessionConfig.streams_off switched off
-                         max_rate_rad_s=lim if lim > 0 else ev.MAX_RATE_RAD_S)
+    extra: dict[str, Any] = {}
+    if plan is not None:  # only what the flight reads, at rates that fit the link
+        extra = {"streams_us": plan.streams_us, "streams_off": plan.streams_off}
+    return SessionConfig(**{"target_sysid": cfg.flight.target_sysid,
+                            "streams_us": streams,  # + SessionConfig.streams_off switched off
+                            "max_rate_rad_s": lim if lim > 0 else ev.MAX_RATE_RAD_S,
+                            "timesync_period_s": cfg.link.timesync_period_s, **extra})
 
 
 async def _run_async(req: RunRequest) -> tuple[dict[str, Any], bool]:
@@ -131,7 +155,11 @@ async def _run_async(req: RunRequest) -> tuple[dict[str, Any], bool]:
         except OSError as exc:
             raise RunError(f"cannot write the flight log in {req.log_dir}: {exc}") from None
         core = FlightCore(req.cfg, req.options)
-        session = OffboardSession(session_config(req.cfg))
+        try:
+            plan = downlink_plan(req.cfg, signed=req.signing_key is not None)
+        except LinkBudgetError as exc:
+            raise RunError(f"{req.cfg.source}: {exc}") from None
+        session = OffboardSession(session_config(req.cfg, plan))
         clock = None
         if req.signing_key is not None:
             clock = wall_signing_clock
@@ -170,6 +198,8 @@ async def _run_async(req: RunRequest) -> tuple[dict[str, Any], bool]:
     if stats.autopilot_rebooted and "rebooted" not in str(summary.get("reason")):
         summary["reason"] = ("autopilot restarted (time_boot_ms started over; not re-arming or "
                              f"re-entering OFFBOARD): {summary.get('reason')}")
+    summary.update(link_figures(stats, req.cfg.link.capacity_bytes_s))
+    summary["downlink_plan"] = plan.as_dict() if plan is not None else None
     summary["signing"] = req.signing_key is not None
     summary["rx_datagrams"] = link.rx_datagrams  # every datagram read from the autopilot link
     summary["rx_dropped"] = link.rx_dropped  # dropped by the endpoint's full queue (oldest first)
@@ -178,6 +208,17 @@ async def _run_async(req: RunRequest) -> tuple[dict[str, Any], bool]:
     summary["require_signed_telemetry"] = req.require_signed_telemetry
     ok = core.finished is not None and core.finished.ok
     return summary, ok
+
+
+def link_figures(stats: RunStats, capacity_bytes_s: float) -> dict[str, Any]:
+    """Bytes per second each way over the same wall-clock span, and their share of the link."""
+    span = stats.wall_s
+    up = stats.bytes_sent / span if span > 0 else None
+    down = stats.bytes_received / span if span > 0 else None
+    share = (up + down) / capacity_bytes_s \
+        if up is not None and down is not None and capacity_bytes_s > 0 else None
+    return {"uplink_bytes_per_s": up, "downlink_bytes_per_s": down, "link_share": share,
+            "link_capacity_bytes_s": capacity_bytes_s or None, "link_wall_s": span}
 
 
 def link_stream_counters(link: Link) -> dict[str, int]:
@@ -221,6 +262,7 @@ def _summary(core: FlightCore, stats: RunStats, session: OffboardSession,
         "link_counters": session.counters,
         "autopilot_rebooted": stats.autopilot_rebooted,
         "heartbeat_gaps": stats.heartbeat_gaps,
+        **session.timesync.summary(),  # link_delay_ms, rtt_ms, clock_offset_s (link/timesync.py)
         "warnings": stats.warnings[-10:],
         "tlog": str(tlog) if tlog else None,
         "sidecar": str(sidecar) if sidecar else None,

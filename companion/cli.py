@@ -310,6 +310,13 @@ FLIGHT_FIGURES = (
     ("offboard_failsafes", "OFFBOARD failsafes"),
     ("landed", "landed and disarmed"),
     ("latency_us", "state -> setpoint latency, us"),
+    ("uplink_bytes_per_s", "uplink (companion -> autopilot), B/s"),
+    ("downlink_bytes_per_s", "downlink (autopilot -> companion), B/s"),
+    ("link_share", "share of the link's capacity, both directions"),
+    ("link_delay_ms", "one-way delay (TIMESYNC estimate), ms"),
+    ("rtt_ms", "round trip (TIMESYNC), ms"),
+    ("clock_offset_s", "autopilot clock offset, s"),
+    ("resends", "setpoints re-sent (no ATTITUDE_TARGET echo)"),
     ("tlog", "flight log"),
 )
 

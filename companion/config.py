@@ -255,6 +255,33 @@ class SafetyConfig:
 
 
 @dataclass(frozen=True, slots=True)
+class LinkConfig:
+    """The radio link telemetry and setpoints share (ours; companion/link/downlink.py).
+
+    Optional section: absent means no capacity known, no limit: the streams of today.  With a
+    capacity, the downlink plan asks only for what the flight reads, at rates that keep uplink +
+    downlink within ``max_share`` of it, and switches the rest off.
+    """
+
+    # bytes per second the link carries, both directions together (0 = unknown: no limit), B/s
+    capacity_bytes_s: float = _spec(nonneg=True, required=False, default=0.0)
+    # share of it the flight may use, uplink + downlink, dimensionless (0, 1]
+    max_share: float = _spec(positive=True, required=False, default=1.0)
+    # setpoints per second the plan reserves uplink for (0 = the entry stream's 20 Hz, or
+    # trigger.periodic_hz when streaming periodically), 1/s
+    uplink_setpoints_hz: float = _spec(nonneg=True, required=False, default=0.0)
+    # downlink bytes per second the plan must leave for traffic the companion does not ask for
+    # (e.g. the target's FOLLOW_TARGET reports when they share the link: 20 Hz x 105 B), B/s
+    other_downlink_bytes_s: float = _spec(nonneg=True, required=False, default=0.0)
+    # one TIMESYNC exchange this often (0 = off), s
+    timesync_period_s: float = _spec(nonneg=True, required=False, default=1.0)
+    # a setpoint whose ATTITUDE_TARGET echo is missing after RTT + 0.1 s + this is re-sent, s
+    resend_margin_s: float = _spec(nonneg=True, required=False, default=0.05)
+    # resends per setpoint while the link is known to work (0 = never re-send), count
+    resend_attempts: int = _spec(required=False, default=2)
+
+
+@dataclass(frozen=True, slots=True)
 class Config:
     """A whole configuration file."""
 
@@ -271,6 +298,7 @@ class Config:
     flight: FlightConfig
     predictor: PredictorConfig = field(default_factory=PredictorConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
+    link: LinkConfig = field(default_factory=LinkConfig)
     source: str = "<memory>"
 
 
@@ -279,10 +307,10 @@ _SECTION_TYPES = {
     "fuzzy": FuzzyConfig, "trigger": TriggerConfig, "limits": LimitsConfig,
     "reference": ReferenceConfig, "conditioning": ConditioningConfig,
     "simulation": SimulationConfig, "plant": PlantConfig, "flight": FlightConfig,
-    "predictor": PredictorConfig, "safety": SafetyConfig,
+    "predictor": PredictorConfig, "safety": SafetyConfig, "link": LinkConfig,
 }
 # sections a file may leave out: every key has a default
-_OPTIONAL_SECTIONS = frozenset({"predictor", "safety"})
+_OPTIONAL_SECTIONS = frozenset({"predictor", "safety", "link"})
 
 
 def _convert(value: Any, f: Any, where: str) -> Any:
@@ -406,6 +434,9 @@ def _check_cross(cfg: Config) -> None:
         raise ConfigError(f"{src}: 'predictor.bridge_hz' needs 'predictor.kind' = \"smith\"")
     if not 0 < cfg.flight.target_sysid < 256:
         raise ConfigError(f"{src}: 'flight.target_sysid' must be a MAVLink system id 1..255")
+    if cfg.link.max_share > 1.0 or not 0 <= cfg.link.resend_attempts <= 10:
+        raise ConfigError(f"{src}: 'link.max_share' must be in (0, 1] and 'link.resend_attempts' "
+                          "in 0..10")
     if cfg.reference.z_sign not in (1.0, -1.0):
         raise ConfigError(f"{src}: 'reference.z_sign' must be 1 or -1, got {cfg.reference.z_sign}")
 

@@ -73,6 +73,8 @@ class RunStats:
     warnings: list[str] = field(default_factory=list)
     autopilot_rebooted: bool = False  # time_boot_ms started over (seen in flight or just after)
     heartbeat_gaps: int = 0  # heartbeat timeouts while the autopilot's state stream still flowed
+    bytes_received: int = 0  # every datagram read from the autopilot link (the downlink)
+    wall_s: float = 0.0  # loop time from the start of fly() to its end: the byte rates' base, s
 
 
 class FlightLoop:
@@ -150,6 +152,8 @@ class FlightLoop:
                 task.cancel()
             self._flush()
             gc.unfreeze()
+            self.stats.wall_s = loop.time() - self.t0_s
+            self.recorder.record_event("link_summary", **self.session.timesync.summary())
         return self.stats
 
     async def _receive(self, loop: asyncio.AbstractEventLoop) -> None:
@@ -175,6 +179,8 @@ class FlightLoop:
             while len(batch) < MAX_BATCH and (more := link.recv_nowait()) is not None:
                 batch.append(more)  # then control on its newest state only
         for dgram in batch:
+            if not is_ref:
+                stats.bytes_received += len(dgram.data)
             result = session.receive_datagram(dgram.data, now)
             stats.frames_received += len(result.frames)
             for frame in result.frames:

@@ -43,6 +43,7 @@ class Link:
         self.encoder = Encoder(1, 1)
         self.decoder = Decoder()
         self.scheduler = telemetry.Scheduler.from_rates(rates, t0_s)
+        self.echoed_t_s = -math.inf  # arrival time of the rate setpoint last echoed, s
 
     @property
     def counters(self) -> Counters:
@@ -197,7 +198,9 @@ class Autopilot:
                               self.vehicle.omega_frd_rad_s)
         for k, link in enumerate(self.links):
             for name in link.scheduler.due(self.t_s):
-                self.send(k, self.stream_msg(name))
+                msg = self._echo(link) if name == "attitude_target" else self.stream_msg(name)
+                if msg is not None:
+                    self.send(k, msg)
         if self.cfg.truth.rate_hz > 0.0 and self.t_s >= self._next_truth_s - 1e-9:
             self._truth.append(self.truth_record())
             self._next_truth_s += 1.0 / self.cfg.truth.rate_hz
@@ -297,7 +300,24 @@ class Autopilot:
             return telemetry.home_position(home, self.t_s)
         if name == "gps_global_origin":
             return telemetry.gps_global_origin(home, self.t_s)
+        if name == "attitude_target":
+            return telemetry.attitude_target(t_ms, self.omega_cmd, self.thrust_norm_cmd)
         raise KeyError(name)
+
+    def _echo(self, link: Link) -> Any:
+        """ATTITUDE_TARGET as PX4's stream sends it: in body-rate OFFBOARD only once a new rate
+        setpoint has arrived since the last one (PX4 sends when vehicle_rates_setpoint was
+        updated), with the rates taken; in other modes while armed, the cascade's rates."""
+        inp = self.offboard
+        if self.mode == Mode.OFFBOARD and inp.kind == "rates":
+            if inp.last_t_s <= link.echoed_t_s:
+                return None
+            link.echoed_t_s = inp.last_t_s
+            t_ms = int(inp.last_t_s * 1000.0) & 0xFFFFFFFF
+            return telemetry.attitude_target(t_ms, inp.omega_frd_rad_s, inp.thrust_norm)
+        if not self.armed:
+            return None
+        return telemetry.attitude_target(self.time_boot_ms, self.omega_cmd, self.thrust_norm_cmd)
 
     def truth_record(self) -> dict[str, Any]:
         v = self.vehicle

@@ -107,8 +107,10 @@ def handle(ap: Autopilot, link: int, msg: Any) -> None:
             ap.send(link, mavlink.MAVLink_ping_message(
                 msg.time_usec, msg.seq, msg.get_srcSystem(), msg.get_srcComponent()))
     elif kind == "TIMESYNC":
+        # PX4 (MavlinkTimesync::handle_message): a request (tc1 == 0) is answered with
+        # tc1 = hrt_absolute_time() * 1000 (boot time, us resolution, in ns) and ts1 echoed
         if msg.tc1 == 0:
-            ap.send(link, mavlink.MAVLink_timesync_message(int(ap.t_s * 1e9), msg.ts1))
+            ap.send(link, mavlink.MAVLink_timesync_message(int(ap.t_s * 1e6) * 1000, msg.ts1))
     elif kind == "SYSTEM_TIME":
         # Only a lockstep driver uses it: "advance simulated time to time_boot_ms".
         if link == 0 and msg.time_boot_ms / 1000.0 > ap.t_s:

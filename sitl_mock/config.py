@@ -22,7 +22,7 @@ from typing import Any
 STREAM_NAMES = (
     "heartbeat", "sys_status", "extended_sys_state", "attitude", "attitude_quaternion",
     "local_position_ned", "global_position_int", "highres_imu", "home_position",
-    "gps_global_origin",
+    "gps_global_origin", "attitude_target",
 )
 
 
@@ -191,11 +191,12 @@ class StreamRates:
     highres_imu: float = 50.0
     home_position: float = 0.5
     gps_global_origin: float = 0.1
+    attitude_target: float = 10.0  # PX4's onboard link: the rate setpoint it flies (an echo)
 
 
 GCS_DEFAULT_RATES = StreamRates(
     attitude=20.0, attitude_quaternion=10.0, local_position_ned=5.0, global_position_int=5.0,
-    highres_imu=1.0,
+    highres_imu=1.0, attitude_target=2.0,
 )
 
 

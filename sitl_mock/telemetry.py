@@ -27,6 +27,7 @@ STREAM_IDS = {
     "highres_imu": mavlink.MAVLINK_MSG_ID_HIGHRES_IMU,
     "home_position": mavlink.MAVLINK_MSG_ID_HOME_POSITION,
     "gps_global_origin": mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN,
+    "attitude_target": mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET,
 }
 STREAM_BY_ID = {v: k for k, v in STREAM_IDS.items()}
 assert tuple(STREAM_IDS) == STREAM_NAMES
@@ -174,6 +175,12 @@ def highres_imu(t_s: float, r: Mat3, w: Vec3, acc_ned_m_s2: Vec3, g: float, alt_
         int(t_s * 1e6), f[0], f[1], f[2], w[0], w[1], w[2], mag[0], mag[1], mag[2], p_hpa, 0.0,
         alt_m, 20.0, 0x1FFF, 0,
     )
+
+
+def attitude_target(t_ms: int, w: Vec3, thrust_norm: float) -> object:
+    """ATTITUDE_TARGET as PX4 streams it in body-rate OFFBOARD: type_mask 0, the rate setpoint."""
+    return mavlink.MAVLink_attitude_target_message(
+        t_ms, 0, [1.0, 0.0, 0.0, 0.0], w[0], w[1], w[2], thrust_norm)
 
 
 def sys_status() -> object:

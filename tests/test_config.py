@@ -110,3 +110,32 @@ def test_a_state_stream_rate_outside_the_dt_clamp_is_refused(tmp_path, hz):
     src = CASE2.replace("state_stream_hz = 100.0", f"state_stream_hz = {hz}")
     with pytest.raises(ConfigError, match="flight.state_stream_hz"):
         load_config(_write(tmp_path, src))
+
+
+def test_link_section_is_optional_and_absent_means_no_limit():
+    cfg = load_config("configs/paper_case2.toml")
+    assert cfg.link.capacity_bytes_s == 0.0 and cfg.link.max_share == 1.0
+
+
+@pytest.mark.parametrize(
+    "table, words",
+    [
+        ("[link]\ncapacity_bytes_s = -1.0\n", ["link.capacity_bytes_s", ">= 0"]),
+        ("[link]\nmax_share = 1.5\n", ["link.max_share", "(0, 1]"]),
+        ("[link]\nmax_share = 0.0\n", ["link.max_share", "> 0"]),
+        ("[link]\nresend_attempts = 11\n", ["link.resend_attempts", "0..10"]),
+        ("[link]\ncapacity = 5760\n", ["link.capacity", "unknown"]),
+    ],
+)
+def test_bad_link_values_are_refused(tmp_path, table, words):
+    path = _write(tmp_path, CASE2 + "\n" + table)
+    with pytest.raises(ConfigError) as err:
+        load_config(path)
+    for w in words:
+        assert w in str(err.value)
+
+
+def test_link_section_is_read(tmp_path):
+    cfg = load_config(_write(tmp_path, CASE2 + "\n[link]\ncapacity_bytes_s = 5760.0\n"
+                             "max_share = 0.6\n"))
+    assert (cfg.link.capacity_bytes_s, cfg.link.max_share) == (5760.0, 0.6)

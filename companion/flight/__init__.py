@@ -36,7 +36,7 @@ __all__ = [
 
 CONFIG_SECTIONS = ("vehicle", "observer", "gains", "fuzzy", "trigger", "limits", "reference",
                    "conditioning", "simulation", "plant", "flight", "predictor",
-                   "safety")
+                   "safety", "link")
 
 
 def start_record(cfg: Config, options: FlightOptions) -> dict[str, Any]:

@@ -46,6 +46,7 @@ from companion.flight.approach import (
     ApproachState,
 )
 from companion.flight.commanding import CommandsMixin
+from companion.flight.delivery import DeliveryGuard
 from companion.flight.flying import FlyingMixin
 from companion.flight.gates import GatesMixin
 from companion.flight.inputs import (
@@ -155,6 +156,10 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin, GatesMixin):
         self._spool: SpoolUp | None = None  # thrust spool-up before lift-off (takeoff.py)
         self._d_hat0: Vec3 = ZERO3  # D_hat(0) handed over at lift-off, N
         self._last_sent_thrust_n: float | None = None
+        self._last_sent: tuple[Vec3, float] | None = None  # rates, thrust (N) of the last setpoint
+        # ATTITUDE_TARGET echo -> cause "resend" (companion/flight/delivery.py)
+        self.delivery = DeliveryGuard(cfg.link.resend_margin_s, cfg.link.resend_attempts,
+                                      cfg.trigger.max_silence_s)
         self._t_armed_s: float | None = None
         self._t_track_s: float | None = None
         self._land_t_s: float | None = None
@@ -305,6 +310,12 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin, GatesMixin):
                      f"{e.time_boot_ms_after}): setpoints stopped; not re-arming or re-entering "
                      "OFFBOARD", out)
 
+    def _on_echo(self, e: ev.AttitudeTargetEcho, out: list[Action]) -> None:
+        self.delivery.on_echo(e.omega_frd_rad_s)
+
+    def _on_link_timing(self, e: ev.LinkTiming, out: list[Action]) -> None:
+        self.delivery.rtt_s = min(max(e.rtt_autopilot_s, 0.0), 1.0)  # a wild RTT waits <= 1 s
+
     def _on_stop(self, e: StopRequest, out: list[Action]) -> None:
         if self.phase != "landing":  # a stop while landing after the mission changes nothing
             self.interrupted = True
@@ -339,6 +350,8 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin, GatesMixin):
             return
         out.append(SetpointAction(t, w, thrust_norm, cause))  # type: ignore[arg-type]
         self._last_sent_thrust_n = thrust_norm * self.cfg.vehicle.thrust_max_n
+        self._last_sent = (w, self._last_sent_thrust_n)  # type: ignore[assignment]
+        self.delivery.on_send(t, w, cause == "resend")  # type: ignore[arg-type]
         if self.pp is not None:  # what the vehicle will fly from t + delay on
             self._pst = pr.record_command(self._pst, pr.Command(
                 t, w, thrust_norm * self.cfg.vehicle.thrust_max_n))  # type: ignore[arg-type]
@@ -366,7 +379,10 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin, GatesMixin):
                   "phase": self.phase, "reason": self.finished.reason if self.finished else None,
                   "interrupted": self.interrupted,
                   "reports_used": self.ref.reports_used, "max_tilt_deg": self.max_tilt_deg,
-                  "safety_trip": self.trip.reason if self.trip else None})
+                  "safety_trip": self.trip.reason if self.trip else None,
+                  "resends": self.metrics.sent_by_cause.get("resend", 0),
+                  "echoes": {"seen": self.delivery.echoes_seen,
+                             "matched": self.delivery.echoes_matched}})
         return s
 
 
@@ -385,4 +401,6 @@ _HANDLERS: dict[str, Callable[[FlightCore, Any, list[Action]], None]] = {
     "AutopilotRebooted": FlightCore._on_reboot,
     "AutopilotVersion": FlightCore._on_version,
     "StopRequest": FlightCore._on_stop,
+    "AttitudeTargetEcho": FlightCore._on_echo,
+    "LinkTiming": FlightCore._on_link_timing,
 }

@@ -81,10 +81,15 @@ class FlyingMixin:
             return
         cause = o.cause if o.transmit else ""
         if not cause and self._last_tx_s is not None and \
-                t - self._last_tx_s >= self.cfg.trigger.max_silence_s - 1e-9:
+                (t - self._last_tx_s >= self.cfg.trigger.max_silence_s - 1e-9
+                 or self.delivery.keepalive_due(t)):  # sooner on a lossy link (delivery.py)
             cause = "keepalive"  # autopilot-time guard; the controller's clock is clamped
         if cause:
             self._send(t, o.omega_frd_rad_s, o.thrust_n, cause, out)
+        elif self._last_sent is not None and self.delivery.due(t):  # no echo: lost (delivery.py)
+            cause = "resend"
+            self.delivery.resent()
+            self._send(t, self._last_sent[0], self._last_sent[1], cause, out)
         tracking = self.sub_phase == "track"
         ep_norm = math.sqrt(o.e_p_m[0] ** 2 + o.e_p_m[1] ** 2 + o.e_p_m[2] ** 2)
         if tracking and self._t_track_s is not None:

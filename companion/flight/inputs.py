@@ -48,7 +48,8 @@ class StopRequest:
 FlightInput = (
     ev.AutopilotConnected | ev.AutopilotLost | ev.LocalPosition | ev.AttitudeQuaternion
     | ev.TargetReport | ev.CommandAck | ev.CommandTimeout | ev.ModeChanged | ev.ArmedChanged
-    | ev.LandedState | ev.AutopilotRebooted | ev.AutopilotVersion | StopRequest | ClockTick
+    | ev.LandedState | ev.AutopilotRebooted | ev.AutopilotVersion | ev.AttitudeTargetEcho
+    | ev.LinkTiming | StopRequest | ClockTick
 )
 
 INPUT_TYPES: Mapping[str, type] = {
@@ -56,7 +57,8 @@ INPUT_TYPES: Mapping[str, type] = {
     for cls in (
         ev.AutopilotConnected, ev.AutopilotLost, ev.LocalPosition, ev.AttitudeQuaternion,
         ev.TargetReport, ev.CommandAck, ev.CommandTimeout, ev.ModeChanged, ev.ArmedChanged,
-        ev.LandedState, ev.AutopilotRebooted, ev.AutopilotVersion, StopRequest, ClockTick,
+        ev.LandedState, ev.AutopilotRebooted, ev.AutopilotVersion, ev.AttitudeTargetEcho,
+        ev.LinkTiming, StopRequest, ClockTick,
     )
 }
 
@@ -92,7 +94,7 @@ class SetpointAction(NamedTuple):
     t_s: float  # autopilot time of the control step, s
     omega_frd_rad_s: tuple[float, float, float]
     thrust_norm: float  # thrust_n / vehicle.thrust_max_n, in [0, 1]
-    cause: str  # initial, trigger, thrust, keepalive, entry, safety
+    cause: str  # initial, trigger, thrust, keepalive, resend, entry, spoolup, safety
 
 
 class CommandAction(NamedTuple):

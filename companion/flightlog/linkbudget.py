@@ -258,6 +258,9 @@ def analyse(scan: TlogScan, side: Sidecar | None = None,
             "setpoint_utilisation_pct": pct(sp_b_s, cap),
             "uplink_utilisation_pct": pct(up_b_s, cap),
             "downlink_utilisation_pct": pct(down_b_s, cap),
+            # both directions on one channel (a SiK radio is half-duplex), same time base
+            "link_utilisation_pct": pct(up_b_s + down_b_s, cap)
+            if up_b_s is not None and down_b_s is not None else None,
             "baseline_utilisation_pct": {k: pct(v["bytes_per_s"], cap) for k, v in baselines.items()},
         }
 
@@ -427,14 +430,16 @@ def print_report(rep: dict[str, Any], console: Any = None) -> None:
     con.print(b)
 
     r = Table(title="radio utilisation, % of capacity (setpoints, all uplink, all downlink, "
-              "periodic baselines)")
+              "both directions, periodic baselines)")
     r.add_column("radio", no_wrap=True)
-    for col in ("B/s", "setpts", "up", "down", *(f"{k} Hz" for k in rep["baselines"])):
+    for col in ("B/s", "setpts", "up", "down", "up+down",
+                *(f"{k} Hz" for k in rep["baselines"])):
         r.add_column(col, justify="right")
     for name, v in rep["radios"].items():
         r.add_row(name, _fmt(v["capacity_bytes_per_s"], ".0f"),
                   _fmt(v["setpoint_utilisation_pct"], ".1f"), _fmt(v["uplink_utilisation_pct"], ".1f"),
                   _fmt(v["downlink_utilisation_pct"], ".1f"),
+                  _fmt(v.get("link_utilisation_pct"), ".1f"),
                   *(_fmt(x, ".1f") for x in v["baseline_utilisation_pct"].values()))
     con.print(r)
 

@@ -257,6 +257,42 @@ class AutopilotRebooted:
 
 
 @dataclass(frozen=True, slots=True)
+class AttitudeTargetEcho:
+    """ATTITUDE_TARGET: the body-rate setpoint (FRD, rad/s) the autopilot is flying.
+
+    PX4 streams it on the onboard link (10 Hz) once a new rate setpoint has reached its rate
+    controller; in body-rate OFFBOARD only the rates are ours (its thrust and time_boot_ms
+    belong to an older attitude setpoint), so only the rates are compared with what was sent.
+    """
+
+    time_boot_ms: int
+    omega_frd_rad_s: Vec3
+    thrust_norm: float
+
+    def __post_init__(self) -> None:
+        _set(self, "omega_frd_rad_s",
+             _vector("omega_frd_rad_s", self.omega_frd_rad_s, 3, MAX_RATE_RAD_S))
+        _set(self, "thrust_norm", _finite("thrust_norm", self.thrust_norm, -10.0, 10.0))
+
+
+@dataclass(frozen=True, slots=True)
+class LinkTiming:
+    """One answered TIMESYNC exchange and the link estimates after it (companion/link/timesync).
+
+    Times in the companion's clock (s) except ``rtt_autopilot_s`` (the recent median RTT in
+    autopilot seconds: what the flight core, which runs on autopilot time, waits for an echo).
+    """
+
+    rtt_s: float
+    rtt_median_s: float
+    rtt_autopilot_s: float
+    offset_s: float | None  # autopilot time - local time, s
+    clock_rate: float  # autopilot s per local s
+    delay_median_s: float | None  # one-way age of telemetry, recent median, s
+    used: str  # what the sample did: filter, high_rtt, deviation, reset
+
+
+@dataclass(frozen=True, slots=True)
 class LinkWarning:
     """Bad or rejected input of one kind, at most once per kind per warning period.
 
@@ -293,5 +329,7 @@ Event = (
     | GpsOrigin
     | AutopilotRebooted
     | AutopilotVersion
+    | AttitudeTargetEcho
+    | LinkTiming
     | LinkWarning
 )

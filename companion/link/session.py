@@ -59,6 +59,7 @@ from companion.link.session_config import (
     SessionConfig,
 )
 from companion.link.setpoint import attitude_target_message, check_setpoint
+from companion.link.timesync import TimesyncEstimator, TimesyncParams
 from companion.link.vehicle_state import VehicleState
 
 __all__ = ["OffboardSession", "OutgoingDatagram", "ReceiveResult", "SessionConfig"]
@@ -95,6 +96,9 @@ class OffboardSession:
         self._warn_pending: dict[str, int] = {}
         self._warn_last_s: dict[str, float] = {}
         self.setpoints_sent = 0
+        # TIMESYNC: clock offset, RTT, telemetry delay (companion/link/timesync.py)
+        self.timesync = TimesyncEstimator(TimesyncParams(period_s=cfg.timesync_period_s))
+        self._next_timesync_s: float | None = None
         self.duplicate_acks = 0  # repeats of a final COMMAND_ACK, dropped (PX4 sends two per mode)
 
     # ================================================================ driver API
@@ -136,6 +140,7 @@ class OffboardSession:
                 self._connected = False
                 self._events.append(ev.AutopilotLost(now_s - self._last_autopilot_hb_s))
         self._command_results(self._commands.tick(now_s))
+        self._timesync_due(now_s)
         self._check_streams(now_s)
         self._flush_warnings(now_s)
 
@@ -311,6 +316,35 @@ class OffboardSession:
         )
         self._emit(msg, "heartbeat")
 
+    def _timesync_due(self, now_s: float) -> None:
+        """TIMESYNC request (tc1 = 0, ts1 = our time in ns) every ``timesync_period_s``."""
+        period = self.config.timesync_period_s
+        if not self._connected or period <= 0:
+            return
+        if self._next_timesync_s is None or now_s >= self._next_timesync_s:
+            ts1 = self.timesync.request(now_s)
+            self._emit(dialect.MAVLink_timesync_message(0, ts1), "timesync")
+            self._next_timesync_s = now_s + period
+
+    def _on_timesync(self, msg: Any, now_s: float) -> None:
+        """PX4's answer (tc1 = its boot time in ns); its own requests (tc1 = 0) are not ours."""
+        if int(msg.tc1) == 0:
+            return
+        sample = self.timesync.on_reply(int(msg.tc1), int(msg.ts1), now_s)
+        if sample is None:
+            self._reject("timesync_unmatched")
+            return
+        ts = self.timesync
+        rtt_med = ts.rtt_recent_s if ts.rtt_recent_s is not None else sample.rtt_s
+        self._events.append(ev.LinkTiming(
+            sample.rtt_s, rtt_med, rtt_med * ts.clock_rate, ts.offset_s, ts.clock_rate,
+            ts.delay_recent_s, sample.used))
+
+    def _on_attitude_target(self, msg: Any, now_s: float) -> None:
+        self._accept("attitude_target", None, lambda: ev.AttitudeTargetEcho(
+            int(msg.time_boot_ms), (msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate),
+            msg.thrust))
+
     def _command(self, command: int, params: Sequence[float], now_s: float | None) -> None:
         now = self._advance(now_s)
         replace = command != MAV_CMD_SET_MESSAGE_INTERVAL  # stream requests queue up
@@ -405,6 +439,7 @@ class OffboardSession:
             if self._commands.queues:  # never re-arm / re-enter OFFBOARD by a stale retry
                 self._reject("commands_cancelled_by_reboot")
             self._commands.clear()
+            self.timesync.reset()  # the autopilot's clock started over
             self._request_streams(self._now_s or 0.0)
 
     def _accept(self, kind: str, order: tuple[str, int] | None, make: Callable[[], ev.Event]) -> None:
@@ -440,7 +475,10 @@ class OffboardSession:
     def _on_local_position(self, msg: Any, now_s: float) -> None:
         self._reboot_check(int(msg.time_boot_ms))
         order = ("local_position", int(msg.time_boot_ms))
+        n = len(self._events)
         self._accept("local_position", order, lambda: tm.local_position_event(msg))
+        if len(self._events) > n:  # a new sample: how old is it (timesync.py)?
+            self.timesync.on_telemetry(int(msg.time_boot_ms), now_s)
 
     def _on_attitude(self, msg: Any, now_s: float) -> None:
         self._reboot_check(int(msg.time_boot_ms))
@@ -503,5 +541,7 @@ _AUTOPILOT_HANDLERS: Mapping[str, Callable[[OffboardSession, Any, float], None]]
         "GPS_GLOBAL_ORIGIN": OffboardSession._on_gps_origin,
         "HOME_POSITION": OffboardSession._on_home,
         "AUTOPILOT_VERSION": OffboardSession._on_autopilot_version,
+        "TIMESYNC": OffboardSession._on_timesync,
+        "ATTITUDE_TARGET": OffboardSession._on_attitude_target,
     }
 )

@@ -80,6 +80,7 @@ class SessionConfig:
     setpoint_gap_s: float = 0.5  # a gap this long restarts the setpoint stream
     duplicate_ack_window_s: float = 1.0  # a repeat of a final COMMAND_ACK this soon is dropped, s
     max_rate_rad_s: float = ev.MAX_RATE_RAD_S  # |body rate| above this is refused
+    timesync_period_s: float = 1.0  # one TIMESYNC request this often once connected (0 = off), s
 
     def __post_init__(self) -> None:
         ids = [self.autopilot_sysid or 1, self.own_sysid or 1, self.target_sysid or 1]

@@ -152,6 +152,9 @@ def test_mavsdk_style_tlog_without_sidecar_at_20_hz(tmp_path: Path) -> None:
     assert rep["baselines"]["250"]["bytes"] == 2501 * 51
     assert rep["radios"]["px4_mav_0_rate"]["setpoint_utilisation_pct"] == pytest.approx(
         100 * 201 * 51 / 10.0 / 1200)
+    for radio in rep["radios"].values():  # a half-duplex channel carries both directions
+        assert radio["link_utilisation_pct"] == pytest.approx(
+            radio["uplink_utilisation_pct"] + radio["downlink_utilisation_pct"])
 
 
 @pytest.mark.parametrize("time_base, mean_hz", [("auto", 20.0), ("vehicle", 20.0), ("tlog", 80.0)])

@@ -42,7 +42,8 @@ SPEED = 1.0  # PX4 lockstep speed factor (real time: at 2-4x the companion's own
 # PX4 at 0.9-4.1 m (ten flights of this test's flight, 2026-12-15).
 RMSE_BOUND_M = 5.0  # loose sanity bound on rmse_ep_m, m: catches a lost vehicle, not a poor tune
 # causes a setpoint may carry: the trigger's (companion/core/trigger.py) and the flight core's
-FLIGHT_CAUSES = {"entry", "spoolup"}  # entry stream before OFFBOARD; take-off thrust ramp
+FLIGHT_CAUSES = {"entry", "spoolup", "resend"}  # entry stream before OFFBOARD; take-off thrust
+# ramp; a setpoint PX4's ATTITUDE_TARGET did not echo, sent again (companion/flight/delivery.py)
 ODOMETRY, SET_MESSAGE_INTERVAL, DO_SET_MODE, ARM_DISARM = 331, 511, 176, 400
 STREAM_OFF_LAG_MS = 1000  # PX4 time from the ACK of "ODOMETRY off" to its last frame: PX4's
 #                           mavlink thread applies it (and takes datagrams late when loaded)

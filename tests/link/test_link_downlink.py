@@ -1,0 +1,82 @@
+"""The downlink plan: frame sizes, rates within the budget, refusal, what goes off."""
+
+from __future__ import annotations
+
+import pytest
+
+from companion.link.codec import MavlinkCodec
+from companion.link.codec import dialect as d
+from companion.link.downlink import (
+    EXTRA_STREAMS_OFF,
+    LinkBudgetError,
+    frame_bytes,
+    plan_downlink,
+    reserved_setpoints_hz,
+)
+from companion.link.session_config import DEFAULT_STREAMS_OFF
+
+LPN, AQ = d.MAVLINK_MSG_ID_LOCAL_POSITION_NED, d.MAVLINK_MSG_ID_ATTITUDE_QUATERNION
+
+
+@pytest.mark.parametrize(("msg", "size"), [
+    (d.MAVLink_local_position_ned_message(1, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0), 40),
+    (d.MAVLink_set_attitude_target_message(1, 1, 1, 128, [1, 0, 0, 0], 0.1, 0.2, 0.3, 0.5), 51),
+])
+def test_frame_size_is_the_encoded_size_at_full_payload(msg, size: int) -> None:
+    assert frame_bytes(msg.get_msgId()) == size == len(MavlinkCodec(1, 1).encode(msg))
+
+
+def test_a_wide_link_keeps_the_requested_state_rate() -> None:
+    p = plan_downlink(1e6, 0.5, 100.0, 50.0, 12.0, 1.0)
+    assert p.state_hz == 100.0 and not p.limited
+    assert dict(p.streams_us)[LPN] == dict(p.streams_us)[AQ] == 10_000
+    assert dict(p.streams_us)[d.MAVLINK_MSG_ID_ATTITUDE_TARGET] == 100_000
+
+
+@pytest.mark.parametrize("share", [0.3, 0.6, 1.0])
+def test_a_narrow_link_lowers_the_state_rate_to_fit_the_share(share: float) -> None:
+    p = plan_downlink(20_000, share, 200.0, 10.0, 12.0, 1.0)
+    assert p.limited and p.state_hz < 200.0
+    assert p.uplink_bytes_s + p.downlink_bytes_s <= share * 20_000 + 1e-6
+    # one more microsecond of rate would not fit: the plan uses what the budget allows
+    assert p.uplink_bytes_s + p.downlink_bytes_s > share * 20_000 - (40 + 60) * 1.0
+
+
+def test_refuses_with_one_line_when_the_minimum_state_rate_cannot_fit() -> None:
+    with pytest.raises(LinkBudgetError, match="link budget too small") as e:
+        plan_downlink(5760, 0.6, 100.0, 50.0, 12.0, 1.0)
+    assert "\n" not in str(e.value)
+
+
+def test_everything_else_is_switched_off_and_nothing_wanted_is() -> None:
+    p = plan_downlink(1e6, 1.0, 100.0, 50.0, 12.0, 1.0)
+    wanted = {m for m, _ in p.streams_us}
+    assert not wanted & set(p.streams_off)
+    assert set(DEFAULT_STREAMS_OFF) | set(EXTRA_STREAMS_OFF) == set(p.streams_off)
+    assert d.MAVLINK_MSG_ID_SYS_STATUS in p.streams_off and d.MAVLINK_MSG_ID_HEARTBEAT not in p.streams_off
+
+
+def test_reserved_setpoint_rate() -> None:
+    assert reserved_setpoints_hz("periodic", 50.0, 0.0) == 50.0
+    assert reserved_setpoints_hz("event", 50.0, 0.0) == 12.0
+    assert reserved_setpoints_hz("event", 50.0, 7.0) == 7.0
+
+
+def test_the_run_uses_the_plan_and_refuses_a_link_too_narrow_in_one_line(tmp_path) -> None:
+    from companion.app import RunError, RunRequest, downlink_plan, run_flight, session_config
+    from companion.config import load_config, replace_section
+    from companion.flight import FlightOptions
+    from sitl_mock.launch import free_udp_ports
+
+    cfg = load_config("configs/mock_case2.toml")
+    assert downlink_plan(cfg) is None  # no [link]: the streams of today
+    wide = replace_section(cfg, "link", capacity_bytes_s=1e6, max_share=0.5)
+    plan = downlink_plan(wide)
+    sc = session_config(wide, plan)
+    assert plan is not None and sc.streams_us == plan.streams_us and sc.streams_off == plan.streams_off
+    narrow = replace_section(cfg, "link", capacity_bytes_s=5760.0, max_share=0.6)
+    req = RunRequest(f"udpin:127.0.0.1:{free_udp_ports(1)[0]}", narrow, FlightOptions(), tmp_path,
+                     verbose=False)
+    with pytest.raises(RunError, match="link budget too small") as e:
+        run_flight(req)
+    assert "\n" not in str(e.value)
