@@ -14,8 +14,8 @@ import json
 from pathlib import Path
 
 import pytest
-from companion.tlog import scan_tlog
 
+from companion.flightlog.tlog import scan_tlog
 from companion.link.codec import MavlinkCodec
 from sitl_mock.launch import free_udp_ports, start_mock
 from tests.faults.relay import FaultProfile, RelayThread
