@@ -107,6 +107,9 @@ class RunRequest:
             raise ValueError(f"signing link id must be in 0..255, got {self.signing_link_id}")
 
 
+MIN_BRIDGED_STATE_HZ = 5.0  # state rate floor of a downlink plan when the predictor bridges, Hz
+
+
 def downlink_plan(cfg: Config, signed: bool = False) -> DownlinkPlan | None:
     """The streams that fit ``[link]`` (companion/link/downlink.py); None without a capacity.
 
@@ -115,8 +118,12 @@ def downlink_plan(cfg: Config, signed: bool = False) -> DownlinkPlan | None:
     if not lk.capacity_bytes_s > 0:
         return None
     tr = cfg.trigger
+    bridged = cfg.predictor.kind != "none" and cfg.predictor.bridge_hz > 0.0
+    # the slowest state the controller can use: one sample per dt_max_s, or, bridged by the
+    # predictor between samples, MIN_BRIDGED_STATE_HZ (in process: 10 Hz tracked at 0.03 m)
+    min_state_hz = MIN_BRIDGED_STATE_HZ if bridged else 1.0 / cfg.flight.dt_max_s
     return plan_downlink(lk.capacity_bytes_s, lk.max_share, cfg.flight.state_stream_hz,
-                         1.0 / cfg.flight.dt_max_s,
+                         min_state_hz,
                          reserved_setpoints_hz(tr.transmit, tr.periodic_hz, lk.uplink_setpoints_hz),
                          lk.timesync_period_s, lk.other_downlink_bytes_s, signed)
 

@@ -321,6 +321,16 @@ FLIGHT_FIGURES = (
 )
 
 
+def _link_capacity_from(profile: Any, cfg: Config) -> Config:
+    """The radio's capacity for the downlink plan ([link] capacity_bytes_s) when the config
+    gives none and the flight config asks for a plan (a [link] max_share below 1): the demo
+    flies through that radio, so the plan must fit it (issue 13 item 4)."""
+    cap = profile.link.capacity_bytes_s
+    if cfg.link.capacity_bytes_s > 0 or not cap > 0 or cfg.link.max_share >= 1.0:
+        return cfg
+    return replace_section(cfg, "link", capacity_bytes_s=float(cap))
+
+
 def flight_rows(summary: dict[str, Any]) -> list[tuple[str, str, str]]:
     """(figure, value, JSON key) for the table of run / demo.
 
@@ -398,7 +408,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if args.link is not None:  # a bad profile: one line here, not an emulator that won't start
         from companion.linkemu.profile import load_profile
 
-        load_profile(args.link)
+        profile = load_profile(args.link)
+        cfg = _link_capacity_from(profile, cfg if cfg is not None else load_config(DEFAULT_FLIGHT_CONFIG))
     try:
         summary, ok = run_demo(args.duration, args.speed, args.log, not args.quiet, args.seed,
                                cfg=cfg, mock_config=args.mock_config, link=args.link,

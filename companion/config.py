@@ -71,6 +71,9 @@ class PredictorConfig:
     bridge_hz: float = _spec(nonneg=True, required=False, default=0.0)
     # the phasing out of a new sample's step in the bridged state, s (0: none)
     blend_tau_s: float = _spec(nonneg=True, required=False, default=0.05)
+    # "rtt": add the link's round trip (TIMESYNC, companion/link/timesync.py) to the delay the
+    # predictor models and to its horizon, as it is measured; "none": the vehicle's delay only
+    link_delay: str = _spec(choices=("none", "rtt"), required=False, default="none")
 
 
 @dataclass(frozen=True, slots=True)

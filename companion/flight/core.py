@@ -33,6 +33,7 @@ tests and replay --verify run the same lines on the same inputs and get the same
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -70,6 +71,7 @@ Vec3 = tuple[float, float, float]
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
 PHASES = ("connect", "streams", "target", "entry", "offboard", "arming", "flying", "holding", "landing",
           "done")
+MAX_LINK_DELAY_S = 0.5  # a round trip beyond this is not predicted over (clamped), s
 
 
 @dataclass(frozen=True, slots=True)
@@ -113,6 +115,7 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin, GatesMixin):
         self.cp = controller_params(cfg)
         # state predictor over the vehicle's loop delay (companion/core/predictor.py)
         self.pp = predictor_params(cfg)
+        self._pp_base = self.pp  # without the link's delay ([predictor] link_delay)
         self._pst = pr.initial_state()
         self._force_hat: Vec3 = ZERO3  # D_hat + Theta_hat^T varpi of the last step, N
         kp = conditioner_params(cfg)
@@ -315,6 +318,12 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin, GatesMixin):
 
     def _on_link_timing(self, e: ev.LinkTiming, out: list[Action]) -> None:
         self.delivery.rtt_s = min(max(e.rtt_autopilot_s, 0.0), 1.0)  # a wild RTT waits <= 1 s
+        if self._pp_base is not None and self.cfg.predictor.link_delay == "rtt":
+            # a sample is stamped when sent and its command acts after the uplink and the
+            # vehicle's own delay: on the samples' clock that is t + RTT + D (issue 13 item 3)
+            rtt = min(max(e.rtt_autopilot_s, 0.0), MAX_LINK_DELAY_S)
+            self.pp = dataclasses.replace(self._pp_base, delay_s=self._pp_base.delay_s + rtt,
+                                          horizon_s=self._pp_base.horizon_s + rtt)
 
     def _on_stop(self, e: StopRequest, out: list[Action]) -> None:
         if self.phase != "landing":  # a stop while landing after the mission changes nothing
