@@ -2,11 +2,14 @@
 
     python benchmarks/compare.py [--duration S] [--speed N] [--seed N] [--json]
                                  [--methods event,position_20,...] [--out DIR] [--config F]
-                                 [--autopilot mock|px4]
+                                 [--autopilot mock|px4] [--link NAME]
 
 ``--autopilot px4`` flies event, periodic_20, periodic_50 and position_20 against a real PX4 SITL
 instead (the paper's (40) on PX4's clock, metrics against PX4's estimate and SIH's truth):
-benchmarks/compare_px4.py.  What follows is the mock (the default).
+benchmarks/compare_px4.py.  What follows is the mock (the default).  ``--link NAME``: every
+method below flies through its own fresh ``companion link-emulator --profile NAME`` (same
+profile, same seed), both directions counted as the emulator carried them, and the issue 13
+judgement on link share: benchmarks/compare_link.py.
 
 Every method flies the same flight against its own fresh mock PX4 (``sitl_mock``, same
 ``--seed``, the target's FOLLOW_TARGET reports at 20 Hz with 5 mm noise, ``--speed N``), one after
@@ -54,6 +57,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -134,6 +138,7 @@ class Flight:
     track_end_s: float | None
     mock_counters: dict[str, Any] | None = None
     notes: dict[str, Any] = field(default_factory=dict)
+    link_report: dict[str, Any] | None = None  # the link emulator's report (--link)
 
 
 def mock_args(speed: float, seed: int, truth: Path, target_rate_hz: float) -> list[str]:
@@ -143,12 +148,14 @@ def mock_args(speed: float, seed: int, truth: Path, target_rate_hz: float) -> li
 
 
 def fly_companion(cfg: Config, duration_s: float, speed: float, seed: int, log_dir: Path,
-                  stem: str, target_rate_hz: float = TARGET_RATE_HZ) -> Flight:
-    """``companion demo``'s flight (``companion.demo.run_demo``) with another config or rate."""
+                  stem: str, target_rate_hz: float = TARGET_RATE_HZ,
+                  link: str | None = None) -> Flight:
+    """``companion demo``'s flight (``companion.demo.run_demo``) with another config or rate;
+    ``link``: through a fresh ``companion link-emulator`` of that profile (``demo --link``)."""
     from companion.demo import run_demo
 
     summary, ok = run_demo(duration_s, speed, log_dir, False, seed=seed, cfg=cfg,
-                           target_rate_hz=target_rate_hz, stem=stem)
+                           target_rate_hz=target_rate_hz, stem=stem, link=link)
     sidecar = summary.get("sidecar")
     t0, t1 = track_window(Path(sidecar)) if sidecar else (None, None)
     tlog = summary.get("tlog")
@@ -156,27 +163,57 @@ def fly_companion(cfg: Config, duration_s: float, speed: float, seed: int, log_d
                   Path(summary["truth"]), t0, t1, summary.get("mock_counters"),
                   {"sent_by_cause": summary.get("sent_by_cause"),
                    "companion_rmse_ep_m": summary.get("rmse_ep_m"),
-                   "offboard_failsafes": summary.get("offboard_failsafes")})
+                   "offboard_failsafes": summary.get("offboard_failsafes")},
+                  summary.get("link_emulator"))
 
 
 def fly_position(rate_hz: float, duration_s: float, speed: float, seed: int, log_dir: Path,
                  stem: str, offset_ned_m: tuple[float, float, float],
-                 takeoff_alt_m: float, velocity_ff: bool = False) -> Flight:
-    """The position baseline (benchmarks/position_baseline.py) against its own mock."""
+                 takeoff_alt_m: float, velocity_ff: bool = False,
+                 link: str | None = None) -> Flight:
+    """The position baseline (benchmarks/position_baseline.py) against its own mock; ``link``:
+    through a fresh emulator of that profile (benchmarks/compare_link.py)."""
     from position_baseline import fly
 
     from sitl_mock.launch import start_mock
 
     truth = log_dir / f"{stem}.truth.jsonl"
-    mock = start_mock(*mock_args(speed, seed, truth, TARGET_RATE_HZ))
-    try:
-        res = fly(mock.onboard_remote, mock.onboard_port, duration_s, log_dir / f"{stem}.tlog",
-                  offset_ned_m=offset_ned_m, rate_hz=rate_hz, takeoff_alt_m=takeoff_alt_m,
-                  velocity_ff=velocity_ff)
-    finally:
-        _, err = mock.stop()
+    kw = {"offset_ned_m": offset_ned_m, "rate_hz": rate_hz, "takeoff_alt_m": takeoff_alt_m,
+          "velocity_ff": velocity_ff}
+    report = None
+    if link is not None:
+        from compare_link import fly_position_link
+
+        res, mock, err, report = fly_position_link(
+            link, seed, mock_args(speed, seed, truth, TARGET_RATE_HZ), kw, duration_s,
+            log_dir / f"{stem}.tlog")
+    else:
+        mock = start_mock(*mock_args(speed, seed, truth, TARGET_RATE_HZ))
+        try:
+            res = fly(mock.onboard_remote, mock.onboard_port, duration_s,
+                      log_dir / f"{stem}.tlog", **kw)
+        finally:
+            _, err = mock.stop()
     return Flight(res.ok, res.reason, Path(res.tlog), truth, res.track_start_s, res.track_end_s,
-                  _counters(mock, err), {"notes": res.notes})
+                  _counters(mock, err), {"notes": res.notes}, report)
+
+
+def link_columns(f: Flight) -> dict[str, Any]:
+    """Both directions as the flight's emulator carried them, and the tracking window's share."""
+    from compare_link import link_metrics, share_in_track_window
+
+    cols = link_metrics(f.link_report)
+    cols["link_emulator"] = f.link_report
+    if f.link_report and f.tlog is not None and f.track_start_s is not None \
+            and f.track_end_s is not None:
+        try:
+            cols.update(share_in_track_window(
+                f.tlog, f.track_start_s, f.track_end_s,
+                float(f.link_report.get("capacity_bytes_s") or 0.0),
+                str(f.link_report.get("duplex"))))
+        except (ValueError, OSError) as exc:
+            cols["link_share_track_error"] = str(exc)
+    return cols
 
 
 def _counters(mock: Any, err: str) -> dict[str, Any] | None:
@@ -282,7 +319,7 @@ def metrics(f: Flight, offset_ned_m: tuple[float, float, float]) -> dict[str, An
 
 
 def run_method(m: Method, base: Config, duration_s: float, speed: float, seed: int,
-               log_dir: Path) -> dict[str, Any]:
+               log_dir: Path, link: str | None = None) -> dict[str, Any]:
     base = load_config(m.config) if m.config is not None else base
     stem = f"{m.name}-{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}"
     offset = tuple(float(x) for x in base.flight.reference_offset_ned_m)
@@ -292,13 +329,15 @@ def run_method(m: Method, base: Config, duration_s: float, speed: float, seed: i
     try:
         if m.position_hz is not None:
             f = fly_position(m.position_hz, duration_s, speed, seed, log_dir, stem, off3,
-                             float(base.flight.takeoff_altitude_m), m.velocity_ff)
+                             float(base.flight.takeoff_altitude_m), m.velocity_ff, link)
         else:
             cfg = replace_section(base, "trigger", **m.trigger) if m.trigger else base
             cfg = replace_section(cfg, "flight", **m.flight) if m.flight else cfg
-            f = fly_companion(cfg, duration_s, speed, seed, log_dir, stem, m.target_rate_hz)
+            f = fly_companion(cfg, duration_s, speed, seed, log_dir, stem, m.target_rate_hz, link)
         row = metrics(f, off3)
         row.update(f.notes)
+        if link is not None:
+            row.update(link_columns(f))
         row["tlog"] = str(f.tlog) if f.tlog else None
         row["truth"] = str(f.truth)
     except Exception as exc:  # noqa: BLE001 - one failed method must not hide the others
@@ -344,25 +383,31 @@ def _fmt(x: Any, spec: str) -> str:
 
 
 def print_table(results: dict[str, dict[str, Any]], head: dict[str, Any], args: Any) -> None:
+    import compare_link
     from rich.console import Console
     from rich.table import Table
 
-    t = Table(title=f"Case 2 against sitl_mock: --duration {args.duration:g} --speed {args.speed:g} "
-                    f"--seed {args.seed} (target 20 Hz, 5 mm noise; metrics vs the true target, "
-                    f"tracking start + {SETTLE_S:g} s .. end)")
-    for col in ("method", "ok", "rmse_ep_m", "max_ep_m", "setpoints/s", "setpoint B/s",
-                "uplink B/s", "share 57600", "B/s vs pos_20", "RMSE vs pos_20", "speed"):
+    over = f" through link-emulator --profile {args.link}" if args.link else ""
+    t = Table(title=f"Case 2 against sitl_mock{over}: --duration {args.duration:g} --speed "
+                    f"{args.speed:g} --seed {args.seed} (target 20 Hz, 5 mm noise; metrics vs the "
+                    f"true target, tracking start + {SETTLE_S:g} s .. end)")
+    cols = ["method", "ok", "rmse_ep_m", "max_ep_m", "setpoints/s", "setpoint B/s",
+            "uplink B/s", "share 57600", "B/s vs pos_20", "RMSE vs pos_20", "speed"]
+    if args.link:
+        cols += compare_link.table_columns()
+    for col in cols:
         t.add_column(col, justify="left" if col == "method" else "right")
     for name, r in results.items():
         share = r.get("share_57600")
+        extra = compare_link.table_cells(r) if args.link else []
         t.add_row(name, "yes" if r.get("ok") else "NO", _fmt(r.get("rmse_ep_m"), ".4f"),
                   _fmt(r.get("max_ep_m"), ".4f"), _fmt(r.get("setpoints_per_s"), ".1f"),
                   _fmt(r.get("bytes_per_s"), ".0f"), _fmt(r.get("uplink_bytes_per_s"), ".0f"),
                   _fmt(share * 100 if isinstance(share, float) else None, ".1f") + " %",
                   _fmt(r.get("bytes_per_s_ratio_vs_position_20"), ".3f"),
                   _fmt(r.get("rmse_ratio_vs_position_20"), ".3f"),
-                  _fmt(r.get("speed_measured"), ".2f"))
-    con = Console(width=200)
+                  _fmt(r.get("speed_measured"), ".2f"), *extra)
+    con = Console(width=240 if args.link else 200)
     con.print(t)
     for name, r in results.items():
         if not r.get("ok"):
@@ -371,6 +416,11 @@ def print_table(results: dict[str, dict[str, Any]], head: dict[str, Any], args: 
               f"{_fmt(head['position_20_bytes_over_event'], '.2f')}; periodic_250 B/s / event B/s = "
               f"{_fmt(head['periodic_250_bytes_over_event'], '.2f')}; event RMSE / position_20 RMSE = "
               f"{_fmt(head['event_rmse_over_position_20'], '.3f')}; done-when checks: {head['done_when']}")
+    if args.link:
+        for line in compare_link.summary_lines(results, head["link_judgement"]):
+            con.print(line)
+    con.print("load average (1, 5, 15 min) at the end: "
+              + ", ".join(f"{x:.2f}" for x in os.getloadavg()))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -388,12 +438,23 @@ def main(argv: list[str] | None = None) -> int:
                          "profile; with --autopilot px4: configs/px4_sitl.toml)")
     ap.add_argument("--autopilot", choices=("mock", "px4"), default="mock",
                     help="fly each method against a fresh sitl_mock (default) or PX4 SITL")
+    ap.add_argument("--link", default=None, metavar="NAME",
+                    help="fly every method through its own fresh `companion link-emulator "
+                         "--profile NAME` (configs/links/NAME.toml or a .toml), seeded with --seed")
     args = ap.parse_args(argv)
     if args.autopilot == "px4":
         import compare_px4
 
         return compare_px4.main(ap, args, argv)
     args.config = args.config or LINK_CONFIG
+    if args.link is not None:
+        from companion.config import ConfigError
+        from companion.linkemu.profile import load_profile
+
+        try:
+            load_profile(args.link)
+        except ConfigError as exc:
+            ap.error(str(exc))
     if not args.speed > 0 or not args.duration > SETTLE_S:
         ap.error(f"need --speed > 0 and --duration > {SETTLE_S:g} s")
     wanted = [s.strip() for s in args.methods.split(",") if s.strip()]
@@ -409,13 +470,19 @@ def main(argv: list[str] | None = None) -> int:
     for m in methods:
         if not args.json:
             print(f"flying {m.name} ...", file=sys.stderr, flush=True)
-        results[m.name] = run_method(m, base, args.duration, args.speed, args.seed, log_dir)
+        results[m.name] = run_method(m, base, args.duration, args.speed, args.seed, log_dir,
+                                     args.link)
     head = add_ratios(results)
+    if args.link is not None:
+        from compare_link import judge
+
+        head["link_judgement"] = judge(results)
     doc = {**results, "headline": head,
            "run": {"duration_s": args.duration, "speed": args.speed, "seed": args.seed,
                    "target_rate_hz": TARGET_RATE_HZ, "target_noise_m": TARGET_NOISE_M,
                    "config": str(args.config), "settle_s": SETTLE_S,
                    "link_57600_b_s": LINK_57600_B_S, "log_dir": str(log_dir),
+                   "link": args.link, "load_average": list(os.getloadavg()),
                    "command": " ".join([Path(sys.argv[0]).name, *(argv if argv is not None else sys.argv[1:])])}}
     (log_dir / "compare.json").write_text(json.dumps(doc, indent=1), encoding="utf-8")
     if args.json:

@@ -20,6 +20,9 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from bench_core import machine  # noqa: E402  (one description of the machine for all figures)
 
+# compare.py --link: the issue's rows, the demo's flight config and the fast periodic stream
+LINK_METHODS = "event,event_flight,periodic_20,periodic_50,periodic_250,position_20"
+
 BENCHMARKS = [
     ("Controller step and simulation speed (issue 2, issue 8: l = 9, 27, 81 rules)",
      ["benchmarks/bench_core.py", "--rules", "9", "27", "81"], []),
@@ -39,6 +42,14 @@ BENCHMARKS = [
      ["benchmarks/link_profile.py"], ["--seeds", "3"]),
     ("Event-triggered companion vs periodic and position streaming (issue 8)",
      ["benchmarks/compare.py"], []),
+    ("Event-triggered companion vs periodic and position streaming over a SiK 57600 radio: "
+     "compare.py --link sik57600 (issue 13)",
+     ["benchmarks/compare.py", "--link", "sik57600", "--duration", "12", "--speed", "1",
+      "--methods", LINK_METHODS], []),
+    ("Event-triggered companion vs periodic and position streaming over WiFi: "
+     "compare.py --link wifi (issue 13)",
+     ["benchmarks/compare.py", "--link", "wifi", "--duration", "12", "--speed", "1",
+      "--methods", LINK_METHODS], []),
     ("Event-triggered companion vs periodic and position streaming on PX4 SITL (issue 12)",
      ["benchmarks/compare.py", "--autopilot", "px4", "--duration", "20", "--speed", "1"], []),
     ("One flight config on the PX4-like mock and on PX4 SITL (issue 12)",
