@@ -179,7 +179,8 @@ def fly_position(rate_hz: float, duration_s: float, speed: float, seed: int, log
 
     truth = log_dir / f"{stem}.truth.jsonl"
     kw = {"offset_ned_m": offset_ned_m, "rate_hz": rate_hz, "takeoff_alt_m": takeoff_alt_m,
-          "velocity_ff": velocity_ff}
+          "velocity_ff": velocity_ff,  # the flight's wall time, with room for a slow start
+          "wall_timeout_s": max(120.0, 60.0 + 2.0 * (duration_s + 30.0) / speed)}
     report = None
     if link is not None:
         from compare_link import fly_position_link

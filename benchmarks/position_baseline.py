@@ -191,6 +191,13 @@ def fly(listen_port: int, send_port: int, duration_s: float, tlog_path: Path, *,
             while True:
                 if time.monotonic() > wall_end:
                     res.reason = f"wall-clock timeout in phase {phase}"
+                    if phase == "wait":  # say what it was waiting for
+                        res.reason += (f" (autopilot HEARTBEAT heard: {'yes' if ap_heard else 'no'}"
+                                       f", timed telemetry: {'yes' if t_v is not None else 'no'}")
+                        if builtin is None:
+                            res.reason += (", GPS_GLOBAL_ORIGIN to place the target's reports: "
+                                           + ("yes" if plane is not None else "no"))
+                        res.reason += ")"
                     break
                 # before the autopilot clock is known, heartbeat on the wall clock
                 if t_v is None and time.monotonic() - last_hb_wall >= 1.0:

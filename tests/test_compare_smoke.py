@@ -153,3 +153,117 @@ def test_px4_headline_ratios_and_checks() -> None:
     head = cp.headline_px4(rows)
     assert head["position_20_rmse_est_over_event"] == pytest.approx(17.5)
     assert head["both_flights_ok"] is False and head["done_when"] == {}
+
+
+# ---------------------------------------------------------------- compare.py --link (issue 13)
+def _bench(name: str) -> Any:
+    bench = str(ROOT / "benchmarks")
+    if bench not in sys.path:
+        sys.path.insert(0, bench)
+    import importlib
+
+    return importlib.import_module(name)
+
+
+def _report(duplex: str, capacity: float, up_b: int, down_b: int, t_s: float) -> dict[str, Any]:
+    """An emulator report as companion/linkemu/edge.py writes it (the keys compare reads)."""
+    def side(b: int) -> dict[str, Any]:
+        return {"carried_bytes": b, "carried": b // 50, "received": b // 50 + 1,
+                "dropped": {"queue": 0, "loss": 1, "burst": 0}, "mean_delay_ms": 3.0}
+
+    return {"profile": "p", "duration_s": t_s, "capacity_bytes_s": capacity, "duplex": duplex,
+            "air_share": 0.5, "uplink": side(up_b), "downlink": side(down_b)}
+
+
+@pytest.mark.parametrize(("duplex", "capacity", "share", "busier"), [
+    ("half", 5760.0, (576.0 + 2304.0) / 5760.0, 2304.0 / 5760.0),  # one shared air channel
+    ("full", 5760.0, (576.0 + 2304.0) / (2 * 5760.0), 2304.0 / 5760.0),  # a channel each way
+    ("full", 0.0, None, None),  # unlimited capacity: no share
+])
+def test_link_share_counts_both_directions_over_the_capacity(
+        duplex: str, capacity: float, share: float | None, busier: float | None) -> None:
+    cl = _bench("compare_link")
+    row = cl.link_metrics(_report(duplex, capacity, 5760, 23040, 10.0))
+    assert row["link_up_bytes_per_s"] == pytest.approx(576.0)
+    assert row["link_down_bytes_per_s"] == pytest.approx(2304.0)
+    assert row["link_share"] == (pytest.approx(share) if share is not None else None)
+    assert row["link_busier_share"] == (pytest.approx(busier) if busier is not None else None)
+    assert row["link_window_s"] == 10.0
+
+
+def test_link_metrics_without_a_report_are_all_none() -> None:
+    row = _bench("compare_link").link_metrics(None)
+    assert row["link_share"] is None and row["link_up_bytes_per_s"] is None
+
+
+def test_judgement_picks_the_tracking_rows_and_compares_event_with_their_least_share() -> None:
+    cl = _bench("compare_link")
+    rows = {"event": {"ok": True, "rmse_ep_m": 0.05, "link_share": 0.30},
+            "periodic_20": {"ok": True, "rmse_ep_m": 0.04, "link_share": 0.35},
+            "position_20": {"ok": True, "rmse_ep_m": 1.2, "link_share": 0.10},  # does not track
+            "periodic_50": {"ok": False, "rmse_ep_m": 0.03, "link_share": 0.05,  # did not land
+                            "reason": "supervisor: tilt"}}
+    j = cl.judge(rows)
+    assert j["tracking_rows"] == ["event", "periodic_20"]
+    assert j["least_share_row"] == "event" and j["event_least_share"] is True
+    rows["periodic_20"]["link_share"] = 0.2
+    j = cl.judge(rows)
+    assert j["least_share_row"] == "periodic_20" and j["event_least_share"] is False
+    rows["event"].update(ok=False, reason="supervisor: body rates at limit")
+    j = cl.judge(rows)
+    assert j["event_least_share"] is False and "body rates at limit" in j["why"]
+    assert j["tracking_rows"] == ["periodic_20"]
+
+
+def test_share_in_the_tracking_window_counts_the_tlog_bytes_each_way(tmp_path: Path) -> None:
+    """A known tlog (50 Hz telemetry down, 8 setpoints/s up during [20, 30] s, wall = autopilot
+    time): bytes per second each way over the window, and their share of a half-duplex link."""
+    from companion.flightlog.tlog import scan_tlog
+
+    made = _px4_flight_files(tmp_path, err_x_m=0.0, rest_offset_ned_m=(0.0, 0.0, 0.0),
+                             tilt_deg=0.0, setpoints_per_s=8.0)
+    tlog = Path(made["flight"]["tlog"])
+    scan = scan_tlog(tlog)
+    ours = (scan.sysid == 1) & (scan.compid == 191)
+    up_frame = float(scan.frame_len_bytes[ours][0])
+    down_per_tick = float(scan.frame_len_bytes[~ours][:2].sum())  # LPN + AQ, 50 Hz
+    got = _bench("compare_link").share_in_track_window(tlog, 21.0, 29.0, 5760.0, "half")
+    assert got["link_track_wall_s"] == pytest.approx(8.0, abs=0.02)
+    assert got["link_track_up_bytes_per_s"] == pytest.approx(8.0 * up_frame, rel=0.1)
+    assert got["link_track_down_bytes_per_s"] == pytest.approx(50.0 * down_per_tick, rel=0.03)
+    assert got["link_share_track"] == pytest.approx(
+        (got["link_track_up_bytes_per_s"] + got["link_track_down_bytes_per_s"]) / 5760.0)
+
+
+@pytest.mark.integration
+def test_compare_over_the_wifi_emulator_counts_both_directions_of_every_row(tmp_path: Path) -> None:
+    """Both methods, the position baseline too, go through their own emulator: it received
+    exactly the frames each client sent and carried what each client heard; link_share is its
+    carried bytes over capacity x its run; the judgement is computed."""
+    from companion.flightlog.tlog import scan_tlog
+
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "compare.py"), "--link", "wifi", "--duration",
+         "6", "--speed", "2", "--methods", "event,position_20", "--json", "--out", str(tmp_path)],
+        capture_output=True, text=True, timeout=180, cwd=str(ROOT))
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    doc = json.loads(proc.stdout)
+    assert doc["run"]["link"] == "wifi"
+    for method in ("event", "position_20"):
+        row = doc[method]
+        rep = row["link_emulator"]
+        assert rep is not None and rep["profile"] == "wifi" and rep["seed"] == 1, (method, row)
+        scan = scan_tlog(row["tlog"])
+        ours = (scan.sysid == 1) & (scan.compid == 191)
+        assert rep["uplink"]["received"] == int(ours.sum()) > 0, method
+        assert rep["uplink"]["received_bytes"] == int(scan.frame_len_bytes[ours].sum())
+        heard = int((~ours).sum())
+        assert 0 < heard <= rep["downlink"]["carried"] <= heard * 1.02 + 5, method
+        t_s = rep["duration_s"]
+        assert row["link_share"] == pytest.approx(
+            (rep["uplink"]["carried_bytes"] + rep["downlink"]["carried_bytes"])
+            / (rep["capacity_bytes_s"] * t_s))
+        assert row["link_up_bytes_per_s"] == pytest.approx(rep["uplink"]["carried_bytes"] / t_s)
+    j = doc["headline"]["link_judgement"]
+    assert set(j["tracking_rows"]) <= {"event", "position_20"}
+    assert isinstance(j["event_least_share"], bool) and j["why"]
