@@ -199,24 +199,6 @@ def fly_position(rate_hz: float, duration_s: float, speed: float, seed: int, log
                   _counters(mock, err), {"notes": res.notes}, report)
 
 
-def link_columns(f: Flight) -> dict[str, Any]:
-    """Both directions as the flight's emulator carried them, and the tracking window's share."""
-    from compare_link import link_metrics, share_in_track_window
-
-    cols = link_metrics(f.link_report)
-    cols["link_emulator"] = f.link_report
-    if f.link_report and f.tlog is not None and f.track_start_s is not None \
-            and f.track_end_s is not None:
-        try:
-            cols.update(share_in_track_window(
-                f.tlog, f.track_start_s, f.track_end_s,
-                float(f.link_report.get("capacity_bytes_s") or 0.0),
-                str(f.link_report.get("duplex"))))
-        except (ValueError, OSError) as exc:
-            cols["link_share_track_error"] = str(exc)
-    return cols
-
-
 def _counters(mock: Any, err: str) -> dict[str, Any] | None:
     try:
         return dict(mock.counters(err))
@@ -338,7 +320,9 @@ def run_method(m: Method, base: Config, duration_s: float, speed: float, seed: i
         row = metrics(f, off3)
         row.update(f.notes)
         if link is not None:
-            row.update(link_columns(f))
+            from compare_link import link_columns
+
+            row.update(link_columns(f.link_report, f.tlog, f.track_start_s, f.track_end_s))
         row["tlog"] = str(f.tlog) if f.tlog else None
         row["truth"] = str(f.truth)
     except Exception as exc:  # noqa: BLE001 - one failed method must not hide the others
@@ -420,7 +404,8 @@ def print_table(results: dict[str, dict[str, Any]], head: dict[str, Any], args: 
     if args.link:
         for line in compare_link.summary_lines(results, head["link_judgement"]):
             con.print(line)
-    con.print("load average (1, 5, 15 min) at the end: "
+    con.print("load average (1, 5, 15 min) at the start: "
+              + ", ".join(f"{x:.2f}" for x in args.load_start) + "; at the end: "
               + ", ".join(f"{x:.2f}" for x in os.getloadavg()))
 
 
@@ -468,6 +453,7 @@ def main(argv: list[str] | None = None) -> int:
     log_dir = args.out / time.strftime("%Y%m%d-%H%M%S", time.gmtime())
     log_dir.mkdir(parents=True, exist_ok=True)
     results: dict[str, dict[str, Any]] = {}
+    args.load_start = os.getloadavg()  # the machine is shared: say how busy it was
     for m in methods:
         if not args.json:
             print(f"flying {m.name} ...", file=sys.stderr, flush=True)
@@ -483,7 +469,8 @@ def main(argv: list[str] | None = None) -> int:
                    "target_rate_hz": TARGET_RATE_HZ, "target_noise_m": TARGET_NOISE_M,
                    "config": str(args.config), "settle_s": SETTLE_S,
                    "link_57600_b_s": LINK_57600_B_S, "log_dir": str(log_dir),
-                   "link": args.link, "load_average": list(os.getloadavg()),
+                   "link": args.link, "load_average_start": list(args.load_start),
+                   "load_average_end": list(os.getloadavg()),
                    "command": " ".join([Path(sys.argv[0]).name, *(argv if argv is not None else sys.argv[1:])])}}
     (log_dir / "compare.json").write_text(json.dumps(doc, indent=1), encoding="utf-8")
     if args.json:

@@ -74,6 +74,21 @@ def link_metrics(rep: dict[str, Any] | None) -> dict[str, Any]:
     return row
 
 
+def link_columns(rep: dict[str, Any] | None, tlog: Path | None, t0_s: float | None,
+                 t1_s: float | None) -> dict[str, Any]:
+    """A flight's link columns: its emulator's report, and the tracking window's share."""
+    cols = link_metrics(rep)
+    cols["link_emulator"] = rep
+    if rep and tlog is not None and t0_s is not None and t1_s is not None:
+        try:
+            cols.update(share_in_track_window(tlog, t0_s, t1_s,
+                                              float(rep.get("capacity_bytes_s") or 0.0),
+                                              str(rep.get("duplex"))))
+        except (ValueError, OSError) as exc:
+            cols["link_share_track_error"] = str(exc)
+    return cols
+
+
 def share_of(up_b_s: float, down_b_s: float, capacity_b_s: float, duplex: str) -> dict[str, Any]:
     """``link_share``, ``link_busier_share`` and what was divided by (see the module docstring)."""
     if not capacity_b_s > 0:
@@ -172,7 +187,8 @@ def _num(x: Any) -> bool:
 
 
 def table_columns() -> tuple[str, ...]:
-    return ("link up B/s", "link down B/s", "link share", "share track", "drops up/down")
+    return ("tracked s", "link up B/s", "link down B/s", "link share", "share track",
+            "drops up/down")
 
 
 def table_cells(r: dict[str, Any]) -> list[str]:
@@ -185,7 +201,7 @@ def table_cells(r: dict[str, Any]) -> list[str]:
     drops = r.get("link_dropped")
     d = ("-" if not drops else
          f"{sum(drops['uplink'].values())}/{sum(drops['downlink'].values())}")
-    return [f(r.get("link_up_bytes_per_s"), ".0f"), f(r.get("link_down_bytes_per_s"), ".0f"),
+    return [f(r.get("tracking_s"), ".1f"), f(r.get("link_up_bytes_per_s"), ".0f"), f(r.get("link_down_bytes_per_s"), ".0f"),
             pct(r.get("link_share")), pct(r.get("link_share_track")), d]
 
 
@@ -210,5 +226,6 @@ def summary_lines(results: dict[str, dict[str, Any]], j: dict[str, Any]) -> list
                       "(2 x capacity) (full duplex: one channel per direction)")
                    + "; share track = the same over the tracking window from the client's tlog "
                    "(uplink as offered, downlink as delivered); drops = datagrams the emulator "
-                   "dropped (queue + loss + burst)")
+                   "dropped (queue + loss + burst); tracked s = autopilot seconds between the "
+                   "first and last tracking step (- : it never tracked)")
     return out + judgement_lines(j)
