@@ -14,8 +14,8 @@ child (companion/linkemu/launch.py) of the same profile (configs/links/NAME.toml
 Both directions are counted as the emulator carried them (its report, printed on SIGTERM):
 
 * ``link_up_bytes_per_s``, ``link_down_bytes_per_s``: ``carried_bytes`` per direction over the
-  emulator's run ``duration_s`` (its own clock: wall seconds from bind to stop, so take-off,
-  tracking and landing);
+  emulator's run ``duration_s`` (its own clock: wall seconds from bind to stop, so connection,
+  take-off, tracking and landing, or up to the supervisor's trip and the client's exit);
 * ``link_share`` = (uplink + downlink carried bytes) / (``capacity_bytes_s`` x ``duration_s``).
   Half duplex (SiK, WiFi): one air channel for both directions, so this is the share of the
   shared air time the bytes needed.  Full duplex: each direction has its own ``capacity_bytes_s``,
@@ -221,7 +221,8 @@ def summary_lines(results: dict[str, dict[str, Any]], j: dict[str, Any]) -> list
         half = rep["duplex"] == "half"
         out.append(f"link {rep['profile']}: {rep['duplex']} duplex, capacity "
                    f"{rep['capacity_bytes_s']:g} B/s. link up/down B/s = bytes the emulator "
-                   "carried / its run (wall s, take-off to landing); link share = (up + down) / "
+                   "carried / its whole run (wall s: connection, take-off, tracking, landing "
+                   "or a trip); link share = (up + down) / "
                    + ("capacity (one shared air channel)" if half else
                       "(2 x capacity) (full duplex: one channel per direction)")
                    + "; share track = the same over the tracking window from the client's tlog "
