@@ -267,3 +267,50 @@ def test_compare_over_the_wifi_emulator_counts_both_directions_of_every_row(tmp_
     j = doc["headline"]["link_judgement"]
     assert set(j["tracking_rows"]) <= {"event", "position_20"}
     assert isinstance(j["event_least_share"], bool) and j["why"]
+
+
+@pytest.mark.integration
+def test_position_baseline_waiting_without_an_origin_says_so(tmp_path: Path) -> None:
+    """Over a saturated radio the baseline may never hear GPS_GLOBAL_ORIGIN: its wall-clock
+    timeout names what it heard and what it still waited for (real UDP, real frames)."""
+    import os
+    import socket
+    import threading
+    import time
+
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink.dialects.v20 import common as mavlink
+
+    from sitl_mock.launch import free_udp_ports
+
+    pb = _bench("position_baseline")
+    listen, ap_port = free_udp_ports(2)
+    ap = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    ap.bind(("127.0.0.1", ap_port))
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    stop = threading.Event()
+
+    def autopilot() -> None:  # heartbeat + ATTITUDE, never an origin
+        k = 0
+        while not stop.is_set():
+            msgs = [mavlink.MAVLink_attitude_message(k * 20, 0, 0, 0, 0, 0, 0)]
+            if k % 50 == 0:
+                msgs.append(mavlink.MAVLink_heartbeat_message(2, 12, 0, 0, 3, 3))
+            for m in msgs:
+                ap.sendto(m.pack(mav), ("127.0.0.1", listen))
+                mav.seq = (mav.seq + 1) % 256
+            k += 1
+            time.sleep(0.02)
+
+    th = threading.Thread(target=autopilot, daemon=True)
+    th.start()
+    try:
+        res = pb.fly(listen, ap_port, 1.0, tmp_path / "b.tlog", wall_timeout_s=2.0)
+    finally:
+        stop.set()
+        th.join(timeout=5)
+        ap.close()
+    assert not res.ok
+    assert res.reason.startswith("wall-clock timeout in phase wait"), res.reason
+    assert "HEARTBEAT heard: yes" in res.reason and "timed telemetry: yes" in res.reason
+    assert "GPS_GLOBAL_ORIGIN to place the target's reports: no" in res.reason
