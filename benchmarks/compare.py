@@ -247,9 +247,9 @@ def truth_errors(truth: Path, t0_s: float, t1_s: float,
     return (math.sqrt(sq / n), mx, n) if n else (None, None, 0)
 
 
-def uplink_on_autopilot_clock(tlog: Path) -> dict[str, np.ndarray | float]:
-    """Frames we sent, each on the autopilot's clock: ``t_s``, ``msgid``, ``bytes`` (arrays of
-    shape (k,)), and the autopilot seconds per wall second of the flight (``speed``)."""
+def autopilot_clock(tlog: Path) -> tuple[Any, np.ndarray, np.ndarray]:
+    """(scan, wall_us, veh_s): the autopilot's timed telemetry in a tlog, its receive stamps
+    (us) and its time_boot_ms (s, made monotonic: UDP may reorder by a frame), shapes (k,)."""
     scan = scan_tlog(tlog)
     ap = (scan.sysid == AUTOPILOT_IDS[0]) & (scan.compid == AUTOPILOT_IDS[1])
     sel = np.flatnonzero(ap & np.isin(scan.msgid, CLOCK_MSGIDS) & ~scan.mavlink1)
@@ -261,8 +261,13 @@ def uplink_on_autopilot_clock(tlog: Path) -> dict[str, np.ndarray | float]:
     ms = np.zeros(sel.size, dtype=np.int64)
     for k in range(4):  # little-endian uint32; MAVLink 2 zero-truncation reads as zeros
         ms |= np.where(plen > k, arr[np.minimum(start + k, arr.size - 1)], 0).astype(np.int64) << (8 * k)
-    wall_us = scan.t_us[sel].astype(np.float64)
-    veh_s = np.maximum.accumulate(ms / 1e3)  # UDP may reorder by a frame
+    return scan, scan.t_us[sel].astype(np.float64), np.maximum.accumulate(ms / 1e3)
+
+
+def uplink_on_autopilot_clock(tlog: Path) -> dict[str, np.ndarray | float]:
+    """Frames we sent, each on the autopilot's clock: ``t_s``, ``msgid``, ``bytes`` (arrays of
+    shape (k,)), and the autopilot seconds per wall second of the flight (``speed``)."""
+    scan, wall_us, veh_s = autopilot_clock(tlog)
     up = np.flatnonzero((scan.sysid == CLIENT_IDS[0]) & (scan.compid == CLIENT_IDS[1]))
     speed = float((veh_s[-1] - veh_s[0]) / ((wall_us[-1] - wall_us[0]) / 1e6))
     return {"t_s": np.interp(scan.t_us[up].astype(np.float64), wall_us, veh_s),

@@ -38,13 +38,9 @@ from typing import Any
 
 import numpy as np
 
-from companion.flightlog.tlog import scan_tlog
-
 TRACK_WITHIN_M = 0.10  # the issue's "track within 10 cm": rmse_ep_m at most this, m
 RADIO_SYSID = 51  # RADIO_STATUS comes from the companion's own radio (not over the air)
 CLIENT_IDS = (1, 191)  # the companion and the baseline both send as system 1, component 191
-AUTOPILOT_IDS = (1, 1)
-CLOCK_MSGIDS = (30, 31, 32)  # ATTITUDE, ATTITUDE_QUATERNION, LOCAL_POSITION_NED: time_boot_ms first
 
 
 def link_metrics(rep: dict[str, Any] | None) -> dict[str, Any]:
@@ -107,19 +103,10 @@ def share_in_track_window(tlog: Path, t0_s: float, t1_s: float, capacity_b_s: fl
                           duplex: str) -> dict[str, Any]:
     """Bytes each way in the client's tlog during [t0_s, t1_s] (autopilot time), per wall
     second of that window, and their share (:func:`share_of`); RADIO_STATUS left out."""
-    scan = scan_tlog(tlog)
-    ap = (scan.sysid == AUTOPILOT_IDS[0]) & (scan.compid == AUTOPILOT_IDS[1])
-    sel = np.flatnonzero(ap & np.isin(scan.msgid, CLOCK_MSGIDS) & ~scan.mavlink1)
-    if sel.size < 2:
-        raise ValueError(f"{tlog}: no timed autopilot telemetry")
-    arr = np.frombuffer(scan.data, dtype=np.uint8)
-    start = scan.frame_offset[sel] + 10
-    plen = arr[scan.frame_offset[sel] + 1].astype(np.int64)
-    ms = np.zeros(sel.size, dtype=np.int64)
-    for k in range(4):  # little-endian uint32 time_boot_ms; zero-truncation reads as zeros
-        ms |= np.where(plen > k, arr[np.minimum(start + k, arr.size - 1)], 0).astype(np.int64) << (8 * k)
-    veh_s = np.maximum.accumulate(ms / 1e3)
-    wall_s = scan.t_us[sel].astype(np.float64) / 1e6
+    from compare import autopilot_clock  # benchmarks/ is the script's folder
+
+    scan, wall_us, veh_s = autopilot_clock(tlog)
+    wall_s = wall_us / 1e6
     w0, w1 = np.interp([t0_s, t1_s], veh_s, wall_s)  # the window on the tlog's wall clock
     t_all = scan.t_us.astype(np.float64) / 1e6
     inside = (t_all >= w0) & (t_all <= w1) & (scan.sysid != RADIO_SYSID)
