@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from companion.cli import _print_flight
+from companion.flight_table import print_flight as _print_flight
 
 DEMO = {"reason": "landed and disarmed", "rmse_ep_m": 0.016, "max_ep_m": 0.04,
         "rmse_true_ep_m": 0.031, "max_true_ep_m": 0.07, "setpoints_sent": 900,
