@@ -125,6 +125,10 @@ def _add_demo(sub: Any) -> None:
                    help="the mock's vehicle (sitl-mock --config; default configs/mock.toml); "
                         "configs/mock_px4sih.toml answers like PX4 SIH (fly it with "
                         "--config configs/px4_sitl.toml)")
+    p.add_argument("--target-message", choices=("follow_target", "local_position_ned"),
+                   default="follow_target",
+                   help="how the mock reports its target: FOLLOW_TARGET (105 B) or the target "
+                        "system's LOCAL_POSITION_NED (40 B, for a narrow radio)")
     p.add_argument("--link", metavar="NAME", default=None,
                    help="fly through `companion link-emulator` with this profile "
                         "(configs/links/NAME.toml: wifi, sik57600, sik57600_lossy, lte, delay100)")
@@ -295,14 +299,16 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 1 if res.diverged else 0
 
 
-def _link_capacity_from(profile: Any, cfg: Config) -> Config:
+def _link_capacity_from(profile: Any, cfg: Config, target_bytes_s: float) -> Config:
     """The radio's capacity for the downlink plan ([link] capacity_bytes_s) when the config
     gives none and the flight config asks for a plan (a [link] max_share below 1): the demo
-    flies through that radio, so the plan must fit it (issue 13 item 4)."""
+    flies through that radio, so the plan must fit it (issue 13 item 4), with the mock's target
+    reports (``target_bytes_s``) on the same link unless the config declares its own."""
     cap = profile.link.capacity_bytes_s
     if cfg.link.capacity_bytes_s > 0 or not cap > 0 or cfg.link.max_share >= 1.0:
         return cfg
-    return replace_section(cfg, "link", capacity_bytes_s=float(cap))
+    other = cfg.link.other_downlink_bytes_s or float(target_bytes_s)
+    return replace_section(cfg, "link", capacity_bytes_s=float(cap), other_downlink_bytes_s=other)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -330,7 +336,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_demo(args: argparse.Namespace) -> int:
     from companion.app import RunError
-    from companion.demo import print_link_budget, run_demo
+    from companion.demo import TARGET_FRAME_B, TARGET_RATE_HZ, print_link_budget, run_demo
 
     if not args.duration > 0:
         raise ConfigError(f"--duration must be > 0, got {args.duration}")
@@ -344,10 +350,12 @@ def cmd_demo(args: argparse.Namespace) -> int:
         from companion.linkemu.profile import load_profile
 
         profile = load_profile(args.link)
-        cfg = _link_capacity_from(profile, cfg if cfg is not None else load_config(DEFAULT_FLIGHT_CONFIG))
+        cfg = _link_capacity_from(profile, cfg if cfg is not None else load_config(DEFAULT_FLIGHT_CONFIG),
+                                  TARGET_FRAME_B[args.target_message] * TARGET_RATE_HZ)
     try:
         summary, ok = run_demo(args.duration, args.speed, args.log, not args.quiet, args.seed,
                                cfg=cfg, mock_config=args.mock_config, link=args.link,
+                               target_message=args.target_message,
                                transport=args.transport)
     except RunError as exc:
         print(f"companion demo: error: {exc}", file=sys.stderr)

@@ -21,13 +21,18 @@ from companion.flight import FlightOptions
 DEMO_CONFIG = config_path("mock_case2")  # shipped: found in a checkout or installed
 TARGET_RATE_HZ = 20.0
 TARGET_NOISE_M = 0.005
+# the mock's target message -> companion run's --reference, and its frame on the wire (B):
+# MAVLink 2 header + CRC (12 B) + payload (FOLLOW_TARGET 93 B, LOCAL_POSITION_NED 28 B)
+TARGET_REFERENCE = {"follow_target": "follow-target", "local_position_ned": "local-position"}
+TARGET_FRAME_B = {"follow_target": 105, "local_position_ned": 40}
 DEMO_TRANSPORTS = {"udp": (), "serial": ("--serial", "pty"), "tcp": ("--tcp", "0")}  # sitl-mock flags
 
 
 def run_demo(duration_s: float, speed: float, log_dir: Path, verbose: bool,
              seed: int = 1, cfg: Config | None = None, target_rate_hz: float = TARGET_RATE_HZ,
              stem: str | None = None, mock_config: Path | None = None,
-             link: str | None = None, transport: str = "udp") -> tuple[dict[str, Any], bool]:
+             link: str | None = None, transport: str = "udp",
+             target_message: str = "follow_target") -> tuple[dict[str, Any], bool]:
     """Start the mock, fly, stop the mock; returns (summary, ok).
 
     ``cfg`` (default configs/mock_case2.toml), the target's report rate and the log stem are
@@ -60,6 +65,7 @@ def run_demo(duration_s: float, speed: float, log_dir: Path, verbose: bool,
     mock_args += DEMO_TRANSPORTS[transport]
     mock = start_mock("--speed", f"{speed:g}", "--seed", str(seed), "--truth", str(truth),
                       "--target-rate", f"{target_rate_hz:g}", "--target-noise", f"{TARGET_NOISE_M:g}",
+                      "--target-message", target_message,
                       *mock_args, own_session=True)  # a Ctrl-C lands: the mock must outlive it
     emulator = None
     try:
@@ -71,7 +77,8 @@ def run_demo(duration_s: float, speed: float, log_dir: Path, verbose: bool,
                "serial": lambda: f"serial://{mock.ready['onboard_serial']}:921600",
                "tcp": lambda: "tcp://{}:{}".format(*mock.ready["onboard_tcp"])}[transport]()
         req = RunRequest(url, cfg,
-                         FlightOptions(duration_s=duration_s, settle_s=cfg.simulation.settle_s),
+                         FlightOptions(duration_s=duration_s, settle_s=cfg.simulation.settle_s,
+                                       reference=TARGET_REFERENCE[target_message]),
                          log_dir, verbose=verbose, log_stem=stem)
         summary, ok = run_flight(req)
     finally:

@@ -68,3 +68,17 @@ def test_demo_over_a_200_ms_round_trip_with_the_radio_config(tmp_path: Path) -> 
     # measured (15 s): 0.063 m true error, RTT median 203 ms as TIMESYNC estimated it
     assert s["rmse_true_ep_m"] is not None and s["rmse_true_ep_m"] < 0.15, s
     assert 150.0 < s["rtt_ms"]["median"] < 260.0
+
+
+def test_demo_link_gives_the_plan_the_radios_capacity_and_the_target_reports() -> None:
+    from companion.cli import _link_capacity_from
+    from companion.config import load_config
+    from companion.demo import TARGET_FRAME_B, TARGET_RATE_HZ
+    from companion.linkemu.profile import load_profile
+
+    radio = load_config(ROOT / "configs" / "mock_case2_radio.toml")
+    sik = load_profile("sik57600")
+    cfg = _link_capacity_from(sik, radio, TARGET_FRAME_B["local_position_ned"] * TARGET_RATE_HZ)
+    assert cfg.link.capacity_bytes_s == 5760.0 and cfg.link.other_downlink_bytes_s == 800.0
+    plain = load_config(ROOT / "configs" / "mock_case2.toml")  # no [link] share: no plan
+    assert _link_capacity_from(sik, plain, 2100.0).link.capacity_bytes_s == 0.0
