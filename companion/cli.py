@@ -218,7 +218,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_simulate(sub)
     _add_run(sub)
     _add_demo(sub)
-    from companion.flightlog.linkbudget import add_linkbudget_parser
+    from companion.flightlog.linkbudget_cli import add_linkbudget_parser
     from companion.flightlog.replay import add_replay_parser
 
     add_linkbudget_parser(sub)
@@ -404,7 +404,7 @@ def _configure_logging(level: str) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     _configure_logging(args.log_level)
-    from companion.flightlog.linkbudget import cmd_linkbudget
+    from companion.flightlog.linkbudget_cli import cmd_linkbudget
     from companion.flightlog.replay import cmd_replay
     from companion.linkemu.command import cmd_link_emulator
 

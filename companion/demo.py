@@ -122,7 +122,7 @@ def link_budget_hook(tlog: str | None) -> Any:
     """The link-budget report of the tlog (issue 6), from companion/flightlog/linkbudget.py if present.
 
     HOOK: ``companion.flightlog.linkbudget.report(tlog_path) -> dict`` (JSON-ready), printed by
-    ``companion.flightlog.linkbudget.print_report(rep)``.  Without the module (or on its error) the demo
+    ``companion.flightlog.linkbudget_cli.print_report(rep)``.  Without the module (or on its error) the demo
     still works: None (or ``{"error": ...}``) here, and the CLI prints the setpoint count, bytes
     and rate it measured itself.
     """
@@ -146,7 +146,7 @@ def print_link_budget(summary: dict[str, Any]) -> None:
     rep = summary.get("link_budget")
     if isinstance(rep, dict) and "setpoints" in rep:
         try:
-            from companion.flightlog.linkbudget import print_report
+            from companion.flightlog.linkbudget_cli import print_report
 
             print_report(rep)
             return

@@ -16,13 +16,8 @@ os.environ["MAVLINK20"] = "1"  # before mavutil is imported: read MAVLink 2 fram
 from pymavlink import mavutil
 from pymavlink.dialects.v10 import common as v1
 
-from companion.flightlog.linkbudget import (
-    add_linkbudget_parser,
-    analyse,
-    parse_radio,
-    print_summary,
-    report,
-)
+from companion.flightlog.linkbudget import analyse, report
+from companion.flightlog.linkbudget_cli import add_linkbudget_parser, parse_radio, print_summary
 from companion.flightlog.recorder import open_recorder
 from companion.flightlog.tlog import scan_bytes, scan_tlog
 from companion.link.codec import MavlinkCodec
