@@ -107,7 +107,7 @@ class RunRequest:
             raise ValueError(f"signing link id must be in 0..255, got {self.signing_link_id}")
 
 
-MIN_BRIDGED_STATE_HZ = 5.0  # state rate floor of a downlink plan when the predictor bridges, Hz
+MIN_BRIDGED_STATE_HZ = 10.0  # state rate floor of a downlink plan when the predictor bridges, Hz
 
 
 def downlink_plan(cfg: Config, signed: bool = False) -> DownlinkPlan | None:
@@ -120,7 +120,8 @@ def downlink_plan(cfg: Config, signed: bool = False) -> DownlinkPlan | None:
     tr = cfg.trigger
     bridged = cfg.predictor.kind != "none" and cfg.predictor.bridge_hz > 0.0
     # the slowest state the controller can use: one sample per dt_max_s, or, bridged by the
-    # predictor between samples, MIN_BRIDGED_STATE_HZ (in process: 10 Hz tracked at 0.03 m)
+    # predictor between samples, MIN_BRIDGED_STATE_HZ (in process: 10 Hz tracked at 0.03 m, 5 Hz
+    # diverged: a plan below it would be one the controller cannot fly)
     min_state_hz = MIN_BRIDGED_STATE_HZ if bridged else 1.0 / cfg.flight.dt_max_s
     return plan_downlink(lk.capacity_bytes_s, lk.max_share, cfg.flight.state_stream_hz,
                          min_state_hz,
