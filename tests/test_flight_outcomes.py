@@ -4,7 +4,14 @@ success (never tracked, interrupted).  Literal events in, actions out."""
 from __future__ import annotations
 
 from companion.config import replace_section
-from companion.flight import CommandAction, FinishedAction, FlightOptions, NoteAction, StopRequest
+from companion.flight import (
+    CommandAction,
+    FinishedAction,
+    FlightOptions,
+    NoteAction,
+    SetpointAction,
+    StopRequest,
+)
 from companion.link import events as ev
 from tests.test_flight import CFG, Script
 
@@ -159,3 +166,41 @@ def test_without_config_a_lost_answer_is_asked_again_and_the_mock_flown() -> Non
     s.feed(ev.AutopilotVersion(MOCK_UID, 0x010E0000))
     s.until(lambda a: a == CommandAction("offboard"))
     assert s.core.refused is None
+
+
+LAND_ACK = ev.CommandAck(176, "MAV_CMD_DO_SET_MODE", 0, "MAV_RESULT_ACCEPTED", True, 1, 1.0)
+
+
+def _setpoint_gaps_ms(s: Script, start: int, stop: int) -> list[int]:
+    stamps = [start] + [round(a.t_s * 1000) for a in s.actions[stop:]
+                        if isinstance(a, SetpointAction)] + [s.t_ms]
+    return [b - a for a, b in zip(stamps, stamps[1:])]
+
+
+def test_setpoints_go_on_until_the_autopilot_takes_the_landing() -> None:
+    """A lost DO_SET_MODE (or its ACK) is retried for longer than COM_OF_LOSS_T: PX4, still in
+    OFFBOARD, must keep receiving setpoints meanwhile, or it failsafes (seen over 10 % loss)."""
+    s = Script(FlightOptions(duration_s=1.0, settle_s=0.2))
+    s.to_flying()
+    s.until(lambda a: a == CommandAction("land"))
+    t_land, n_land = s.t_ms, len(s.actions)
+    for _ in range(150):  # 1.5 s: no ACK, no heartbeat in AUTO.LAND (all lost)
+        s.sample()
+    gaps = _setpoint_gaps_ms(s, t_land, n_land)
+    assert len(gaps) > 1 and max(gaps) <= CFG.trigger.max_silence_s * 1000 + 10, gaps
+    assert commands(s).count("land") >= 1 and s.core.phase == "landing"
+    # no second landing asked for by the controller's own end-of-tracking check
+    assert sum(1 for a in s.actions[n_land:] if isinstance(a, NoteAction)
+               and "tracking done" in a.text) == 0
+
+
+def test_no_setpoints_once_the_landing_is_accepted_or_shown() -> None:
+    for taken in (LAND_ACK, ev.ModeChanged("OFFBOARD", "AUTO.LAND", 4, 6)):
+        s = Script(FlightOptions(duration_s=1.0, settle_s=0.2))
+        s.to_flying()
+        s.until(lambda a: a == CommandAction("land"))
+        s.feed(taken)
+        n = len(s.actions)
+        for _ in range(150):
+            s.sample()
+        assert not [a for a in s.actions[n:] if isinstance(a, SetpointAction)], taken

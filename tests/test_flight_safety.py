@@ -151,12 +151,28 @@ def test_stop_request_while_handing_over_ends_without_landing_commands() -> None
 
 
 def test_tilt_after_auto_land_is_not_ours() -> None:
+    for taken in (ev.CommandAck(176, "MAV_CMD_DO_SET_MODE", 0, "MAV_RESULT_ACCEPTED", True, 1),
+                  ev.ModeChanged("OFFBOARD", "AUTO.LAND", 4, 6)):
+        v = Vehicle()
+        v.to_flying()
+        v.feed(StopRequest("interrupted"))  # lands: AUTO.LAND commanded
+        v.feed(taken)  # ... and PX4 took it
+        v.roll_deg = 60.0
+        v.sample()
+        assert v.core.trip is None and v.core.summary()["max_tilt_deg"] < 1.0
+
+
+def test_until_px4_takes_the_landing_the_tilt_is_still_ours() -> None:
+    """The controller flies on until the AUTO.LAND is acknowledged or shown (core._land_not_taken),
+    so the supervisor still guards it."""
     v = Vehicle()
     v.to_flying()
-    v.feed(StopRequest("interrupted"))  # lands: AUTO.LAND commanded
+    v.feed(StopRequest("interrupted"))  # AUTO.LAND commanded, no answer yet
     v.roll_deg = 60.0
     v.sample()
-    assert v.core.trip is None and v.core.summary()["max_tilt_deg"] < 1.0
+    assert v.core.trip is not None and v.core.trip.reason == "tilt"
+    assert v.core.summary()["max_tilt_deg"] == pytest.approx(60.0, abs=0.01)
+    assert v.setpoints()[-1].cause == "safety"
 
 
 def test_a_tripped_flight_reruns_to_the_same_setpoints() -> None:

@@ -222,7 +222,8 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin, GatesMixin):
         """Between state samples: a control step on the predictor's bridge, at bridge_hz."""
         if self._now_s is None or e.t_s > self._now_s:
             self._now_s = e.t_s
-        if self.bridge_hz <= 0.0 or self.phase != "flying" or self._pos is None \
+        flying = self.phase == "flying" or (self._land_not_taken() and self._app is not None)
+        if self.bridge_hz <= 0.0 or not flying or self._pos is None \
                 or self._t_ctl_s is None or e.t_s - self._t_ctl_s < 1.0 / self.bridge_hz - 1e-9:
             return
         target = self.ref.at(e.t_s) if (self.ref.has_reports or self.opt.reference == "builtin") \
@@ -256,9 +257,15 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin, GatesMixin):
                 self._submit("offboard", out)
         elif self.phase == "flying":
             self._control(e, t, target, out)
-        elif self.phase == "landing" and self._land_t_s is not None \
-                and t - self._land_t_s > self.cfg.flight.land_timeout_s:
-            self._finish(False, f"no disarm within {self.cfg.flight.land_timeout_s} s of AUTO.LAND", out)
+        elif self.phase == "landing":
+            if self._land_not_taken():  # PX4 still flies our setpoints: keep them coming
+                if self._app is not None:
+                    self._control(e, t, target, out)
+                else:  # armed on the ground (a stop while arming): the entry setpoint
+                    self._entry_setpoint(t, out)
+            if self._land_t_s is not None and t - self._land_t_s > self.cfg.flight.land_timeout_s:
+                self._finish(False, f"no disarm within {self.cfg.flight.land_timeout_s} s of "
+                             "AUTO.LAND", out)
 
     def _on_mode(self, e: ev.ModeChanged, out: list[Action]) -> None:
         self.mode = e.mode
@@ -366,6 +373,16 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin, GatesMixin):
                 t, w, thrust_norm * self.cfg.vehicle.thrust_max_n))  # type: ignore[arg-type]
         self._last_tx_s = t
         self.metrics.count_sent(cause)
+
+    def _land_not_taken(self) -> bool:
+        """Landing asked for, but neither its COMMAND_ACK nor a heartbeat says PX4 took it.
+
+        Until then PX4 is in OFFBOARD and leaves it COM_OF_LOSS_T (1 s) after the last setpoint
+        arrived: on a lossy link the DO_SET_MODE or its ACK can be lost and retried for longer,
+        so the controller keeps flying (and the keep-alive keeps setpoints arriving) meanwhile.
+        """
+        return self.phase == "landing" and "land" in self._pending and self.mode == "OFFBOARD" \
+            and self.trip is None
 
     def _land(self, why: str, out: list[Action]) -> None:
         self._pending.clear()

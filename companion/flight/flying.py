@@ -90,7 +90,7 @@ class FlyingMixin:
             cause = "resend"
             self.delivery.resent()
             self._send(t, self._last_sent[0], self._last_sent[1], cause, out)
-        tracking = self.sub_phase == "track"
+        tracking = self.sub_phase == "track" and self.phase == "flying"  # not while landing
         ep_norm = math.sqrt(o.e_p_m[0] ** 2 + o.e_p_m[1] ** 2 + o.e_p_m[2] ** 2)
         if tracking and self._t_track_s is not None:
             self.metrics.add(t - self._t_track_s, ep_norm, bool(cause))
@@ -106,6 +106,8 @@ class FlyingMixin:
             "p_target_ned_m": target.p_ned_m if target is not None else None,
             "v_target_ned_m_s": target.v_ned_m_s if target is not None else None,
         }))
+        if self.phase != "flying":  # landing asked for already (core._land_not_taken)
+            return
         if tracking and self._t_track_s is not None and t - self._t_track_s >= self.opt.duration_s:
             self._land(f"{self.opt.duration_s:g} s of tracking done", out)
         elif not tracking and self._t_armed_s is not None and \

@@ -50,7 +50,8 @@ class SafetyMixin:
 
     def _safety_feed(self, event: Any, out: list[Action]) -> bool:
         """Largest tilt while in control; after a trip, every input goes to the handover."""
-        if isinstance(event, ev.AttitudeQuaternion) and self.phase in ("flying", "holding"):
+        if isinstance(event, ev.AttitudeQuaternion) and (
+                self.phase in ("flying", "holding") or self._land_not_taken()):
             tilt = math.degrees(tilt_rad(rotation_from_q_wxyz(event.q_wxyz)))
             self.max_tilt_deg = tilt if self.max_tilt_deg is None else max(self.max_tilt_deg, tilt)
         if self.phase != "holding":

@@ -49,7 +49,9 @@ def flight(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFact
     cfg = out / "flight.toml"
     cfg.write_text(f'extends = "{AGGRESSIVE}"\n{VARIANTS[request.param]}')
     obs_path = out / "observer.jsonl"
-    with px4_sitl(speed=2.0, log_dir=out) as px4:
+    # real time, as a vehicle flies: in a 2x lockstep every stall of the companion (a loaded CI
+    # machine) is twice the rotation in PX4's time, and once reached 48.9 deg after a trip
+    with px4_sitl(speed=1.0, log_dir=out) as px4:
         obs = px4.observer(obs_path, "--truth-hz", "100")
         time.sleep(1.0)  # the observer's stream requests go out with PX4's next heartbeats
         proc = px4.ns.run([sys.executable, "-m", "companion", "run", "--target", px4.onboard_url,
