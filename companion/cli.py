@@ -12,7 +12,7 @@ from typing import Any
 
 from companion import __version__
 from companion.config import Config, ConfigError, load_config, replace_section
-from companion.config_files import config_path, resolve_config
+from companion.config_files import config_path
 from companion.flight_table import print_flight as _print_flight
 from companion.io.url import OPTION_HELP
 
@@ -102,38 +102,6 @@ def _signing_args(args: argparse.Namespace) -> tuple[bytes | None, bool]:
     return key, bool(args.require_signed_telemetry)
 
 
-def _add_demo(sub: Any) -> None:
-    p = sub.add_parser(
-        "demo", help="fly the built-in mock PX4 and its target end to end (Case 2)",
-        description="Start sitl-mock with its moving target on free loopback ports and fly it with "
-        "exactly the code of `companion run` (configs/mock_case2.toml), land, summarise.",
-        epilog=EXIT_STATUS_HELP,
-    )
-    p.add_argument("--duration", type=float, default=20.0, help="seconds of tracking (default 20)")
-    p.add_argument("--speed", type=float, default=1.0, help="mock speed factor (default 1)")
-    p.add_argument("--seed", type=int, default=1, help="seed of the mock's disturbance")
-    p.add_argument("--log", type=Path, default=Path("flights"), help="log directory")
-    p.add_argument("--json", action="store_true", help="print one JSON object at the end")
-    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
-    p.add_argument("--config", type=Path, default=None,
-                   help="companion config (default configs/mock_case2.toml; "
-                        "configs/mock_case2_lowrate.toml is the link profile)")
-    p.add_argument("--transport", choices=("udp", "serial", "tcp"), default="udp",
-                   help="the mock's onboard link: udp (as PX4 SITL, default), serial (a "
-                        "pseudo-terminal pair, as a TELEM2 cable) or tcp")
-    p.add_argument("--mock-config", type=Path, default=None, metavar="FILE|NAME",
-                   help="the mock's vehicle (sitl-mock --config; default configs/mock.toml); "
-                        "configs/mock_px4sih.toml answers like PX4 SIH (fly it with "
-                        "--config configs/px4_sitl.toml)")
-    p.add_argument("--target-message", choices=("follow_target", "local_position_ned"),
-                   default="follow_target",
-                   help="how the mock reports its target: FOLLOW_TARGET (105 B) or the target "
-                        "system's LOCAL_POSITION_NED (40 B, for a narrow radio)")
-    p.add_argument("--link", metavar="NAME", default=None,
-                   help="fly through `companion link-emulator` with this profile "
-                        "(configs/links/NAME.toml: wifi, sik57600, sik57600_lossy, lte, delay100)")
-
-
 def _add_tradeoff(sub: Any) -> None:
     from companion.tradeoff import grid_help
 
@@ -206,6 +174,8 @@ def _add_identify(sub: Any) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from companion.demo_cli import add_demo
+
     ap = argparse.ArgumentParser(
         prog="companion",
         description="Event-triggered, observer-based fuzzy tracking control over MAVLink "
@@ -217,7 +187,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True)
     _add_simulate(sub)
     _add_run(sub)
-    _add_demo(sub)
+    add_demo(sub)
     from companion.flightlog.linkbudget_cli import add_linkbudget_parser
     from companion.flightlog.replay import add_replay_parser
 
@@ -299,18 +269,6 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 1 if res.diverged else 0
 
 
-def _link_capacity_from(profile: Any, cfg: Config, target_bytes_s: float) -> Config:
-    """The radio's capacity for the downlink plan ([link] capacity_bytes_s) when the config
-    gives none and the flight config asks for a plan (a [link] max_share below 1): the demo
-    flies through that radio, so the plan must fit it (issue 13 item 4), with the mock's target
-    reports (``target_bytes_s``) on the same link unless the config declares its own."""
-    cap = profile.link.capacity_bytes_s
-    if cfg.link.capacity_bytes_s > 0 or not cap > 0 or cfg.link.max_share >= 1.0:
-        return cfg
-    other = cfg.link.other_downlink_bytes_s or float(target_bytes_s)
-    return replace_section(cfg, "link", capacity_bytes_s=float(cap), other_downlink_bytes_s=other)
-
-
 def cmd_run(args: argparse.Namespace) -> int:
     from companion.app import RunError, RunRequest, run_flight
     from companion.flight import FlightOptions
@@ -334,43 +292,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     return flight_exit_code(summary, ok)
 
 
-def cmd_demo(args: argparse.Namespace) -> int:
-    from companion.app import RunError
-    from companion.demo import TARGET_FRAME_B, TARGET_RATE_HZ, print_link_budget, run_demo
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from companion.demo_cli import cmd_demo
 
-    if not args.duration > 0:
-        raise ConfigError(f"--duration must be > 0, got {args.duration}")
-    cfg = load_config(args.config) if args.config is not None else None
-    if args.mock_config is not None:  # a bad mock config: one line here, not a mock that won't start
-        from sitl_mock.config import load_config as load_mock_config
-
-        args.mock_config = resolve_config(args.mock_config).resolve()  # a path or shipped name
-        load_mock_config(args.mock_config)  # its ConfigError is a ValueError: rc 2, one line
-    if args.link is not None:  # a bad profile: one line here, not an emulator that won't start
-        from companion.linkemu.profile import load_profile
-
-        profile = load_profile(args.link)
-        cfg = _link_capacity_from(profile, cfg if cfg is not None else load_config(DEFAULT_FLIGHT_CONFIG),
-                                  TARGET_FRAME_B[args.target_message] * TARGET_RATE_HZ)
-    try:
-        summary, ok = run_demo(args.duration, args.speed, args.log, not args.quiet, args.seed,
-                               cfg=cfg, mock_config=args.mock_config, link=args.link,
-                               target_message=args.target_message,
-                               transport=args.transport)
-    except RunError as exc:
-        print(f"companion demo: error: {exc}", file=sys.stderr)
-        return 1
-    if args.json:
-        print(json.dumps(summary))
-    else:
-        source = cfg.source if cfg is not None else "mock_case2"
-        _print_flight(summary, f"companion demo: mock PX4, Case 2 ({source})")
-        print_link_budget(summary)
-        if summary.get("link_emulator"):
-            from companion.linkemu.edge import format_report
-
-            print(format_report(summary["link_emulator"]))
-    return flight_exit_code(summary, ok)
+    return cmd_demo(args)
 
 
 def _cmd_identify(args: argparse.Namespace) -> int:
@@ -408,7 +333,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from companion.flightlog.replay import cmd_replay
     from companion.linkemu.command import cmd_link_emulator
 
-    handlers = {"simulate": cmd_simulate, "run": cmd_run, "demo": cmd_demo,
+    handlers = {"simulate": cmd_simulate, "run": cmd_run, "demo": _cmd_demo,
                 "link-budget": cmd_linkbudget, "replay": cmd_replay, "tradeoff": cmd_tradeoff,
                 "identify": _cmd_identify, "link-emulator": cmd_link_emulator}
     try:

@@ -62,6 +62,9 @@ def run_demo(duration_s: float, speed: float, log_dir: Path, verbose: bool,
     link_ports = _link_ports() if link is not None else None
     if link_ports is not None:  # the mock sends to the emulator, not to the companion
         mock_args += ("--onboard-remote", f"127.0.0.1:{link_ports[0]}")
+        rate = _autopilot_data_rate(link)
+        if rate > 0:  # PX4 slows its streams to its port's MAV_X_RATE: so does the mock
+            mock_args += ("--data-rate", f"{rate:g}")
     mock_args += DEMO_TRANSPORTS[transport]
     mock = start_mock("--speed", f"{speed:g}", "--seed", str(seed), "--truth", str(truth),
                       "--target-rate", f"{target_rate_hz:g}", "--target-noise", f"{TARGET_NOISE_M:g}",
@@ -95,8 +98,19 @@ def run_demo(duration_s: float, speed: float, log_dir: Path, verbose: bool,
         summary.update(truth_metrics(Path(summary["sidecar"]), truth, cfg.simulation.settle_s,
                                      cfg.flight.reference_offset_ned_m))
     summary["speed"] = speed
+    summary["target_message"] = target_message
     summary["link_budget"] = link_budget_hook(summary.get("tlog"))
     return summary, ok
+
+
+def _autopilot_data_rate(link: str) -> float:
+    """The profile's ``[link] autopilot_data_rate_bytes_s`` (PX4's MAV_X_RATE there), B/s."""
+    from companion.linkemu.profile import load_profile
+
+    try:
+        return load_profile(link).link.autopilot_data_rate_bytes_s
+    except ValueError:  # a bad profile: the emulator's own start says so, in one line
+        return 0.0
 
 
 def _link_ports() -> tuple[int, int]:

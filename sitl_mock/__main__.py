@@ -78,6 +78,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--tcp", type=_port, metavar="PORT",
                     help="the onboard link served on this TCP port instead of UDP (0: a free "
                          "port, in the ready line as onboard_tcp), for --target tcp://HOST:PORT")
+    ap.add_argument("--data-rate", type=_nonneg, metavar="B/S",
+                    help="PX4's MAV_X_RATE of the onboard link: streams slowed together to fit "
+                         "(0: no limit; PX4 on a serial radio: baud / 20, e.g. 2880 at 57600)")
     ap.add_argument("--gcs-port", type=_port, help="local port of the GCS link (18570)")
     ap.add_argument("--gcs-remote", type=_host_port,
                     help="HOST:PORT the GCS link sends to (127.0.0.1:14550)")
@@ -127,6 +130,8 @@ def apply_flags(cfg: MockConfig, args: argparse.Namespace) -> MockConfig:
     if args.onboard_remote:
         link = dataclasses.replace(link, onboard_remote_address=args.onboard_remote[0],
                                    onboard_remote_port=args.onboard_remote[1])
+    if args.data_rate is not None:
+        link = dataclasses.replace(link, onboard_data_rate_bytes_s=args.data_rate)
     if args.gcs_port is not None:
         link = dataclasses.replace(link, gcs_local_port=args.gcs_port)
     if args.gcs_remote:

@@ -39,10 +39,10 @@ LANDED_LANDING = mavlink.MAV_LANDED_STATE_LANDING
 class Link:
     """Per-link protocol state: encoder (owns seq), decoder (counts bad frames), streams."""
 
-    def __init__(self, rates: dict[str, float], t0_s: float) -> None:
+    def __init__(self, rates: dict[str, float], t0_s: float, data_rate_bytes_s: float = 0.0) -> None:
         self.encoder = Encoder(1, 1)
         self.decoder = Decoder()
-        self.scheduler = telemetry.Scheduler.from_rates(rates, t0_s)
+        self.scheduler = telemetry.Scheduler.from_rates(rates, t0_s, data_rate_bytes_s)
         self.echoed_t_s = -math.inf  # arrival time of the rate setpoint last echoed, s
 
     @property
@@ -68,7 +68,8 @@ class Autopilot:
         self.mode = Mode.HOLD
         self.task: AutoTask = start_task(Mode.HOLD, (0.0, 0.0, 0.0), 0.0, 0.0, 0.0)
         self.params = params.initial_values(cfg.autopilot)
-        self.links = [Link(rates_hz(cfg.telemetry.onboard), t0_s),
+        self.links = [Link(rates_hz(cfg.telemetry.onboard), t0_s,
+                           cfg.link.onboard_data_rate_bytes_s),
                       Link(rates_hz(cfg.telemetry.gcs), t0_s)]
         self.offboard = OffboardInput()
         self.ctrl_mem = cascade.Memory()

@@ -46,6 +46,10 @@ class LinkConfig:
     gcs_local_port: int = 18570  # PX4 SITL: 18570 + instance
     gcs_remote_address: str = "127.0.0.1"
     gcs_remote_port: int = 14550  # QGroundControl / MAVProxy
+    # PX4's MAV_X_RATE of the onboard link, B/s: streams (but HEARTBEAT) are slowed together
+    # when their nominal bytes exceed it (Mavlink::update_rate_mult); 0 = no limit.  PX4 on a
+    # serial port with MAV_X_RATE 0 uses baudrate / 20 (half the 8N1 byte rate).
+    onboard_data_rate_bytes_s: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)

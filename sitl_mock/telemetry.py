@@ -31,6 +31,11 @@ STREAM_IDS = {
 }
 STREAM_BY_ID = {v: k for k, v in STREAM_IDS.items()}
 assert tuple(STREAM_IDS) == STREAM_NAMES
+# MAVLink 2 frame of each stream at its full payload, B (10 header + payload + 2 CRC), as PX4's
+# MavlinkStream::get_size() counts it for the data-rate budget
+STREAM_FRAME_BYTES = {k: 12 + mavlink.mavlink_map[v].unpacker.size for k, v in STREAM_IDS.items()}
+CONST_RATE_STREAMS = ("heartbeat",)  # PX4: const_rate() streams are never slowed
+MIN_RATE_MULT = 0.05  # PX4: "never drops below 5 % so that something is always sent"
 
 # SYS_STATUS sensor bits the mock reports present, enabled and healthy.
 SENSORS = (
@@ -48,16 +53,48 @@ MAG_FIELD_NED_GAUSS = (0.21, 0.01, 0.42)  # roughly Zurich
 
 @dataclass(slots=True)
 class Scheduler:
-    """Stream intervals and due times of one link (mutable; owned by the autopilot)."""
+    """Stream intervals and due times of one link (mutable; owned by the autopilot).
+
+    ``data_rate_bytes_s`` > 0 is PX4's MAV_X_RATE: when the streams' nominal bytes per second
+    exceed it, every stream but HEARTBEAT is slowed by one factor ``rate_mult`` (PX4's
+    Mavlink::update_rate_mult: (rate - const) / streams, at most 1, at least 0.05), so that a
+    radio link is never flooded and commands still get through; a SET_MESSAGE_INTERVAL that
+    turns streams off raises it again.
+    """
 
     default_interval_s: dict[str, float]
     interval_s: dict[str, float]
     next_due_s: dict[str, float]
+    data_rate_bytes_s: float = 0.0
+    rate_mult: float = 1.0
 
     @classmethod
-    def from_rates(cls, rates_hz: dict[str, float], t0_s: float) -> Scheduler:
+    def from_rates(cls, rates_hz: dict[str, float], t0_s: float,
+                   data_rate_bytes_s: float = 0.0) -> Scheduler:
         iv = {k: (1.0 / hz if hz > 0.0 else 0.0) for k, hz in rates_hz.items()}
-        return cls(dict(iv), dict(iv), {k: t0_s for k in iv})
+        sched = cls(dict(iv), dict(iv), {k: t0_s for k in iv}, data_rate_bytes_s)
+        sched._update_rate_mult()
+        return sched
+
+    def _update_rate_mult(self) -> None:
+        if not self.data_rate_bytes_s > 0.0:
+            self.rate_mult = 1.0
+            return
+        const = rate = 0.0
+        for name, iv in self.interval_s.items():
+            if iv > 0.0:
+                b = STREAM_FRAME_BYTES.get(name, 0) / iv
+                if name in CONST_RATE_STREAMS:
+                    const += b
+                else:
+                    rate += b
+        mult = (self.data_rate_bytes_s - const) / rate if rate > 0.0 else 1.0
+        self.rate_mult = min(max(mult, MIN_RATE_MULT), 1.0)
+
+    def effective_interval_s(self, name: str) -> float:
+        """The interval the stream is sent at now (its own, slowed by ``rate_mult``), s."""
+        iv = self.interval_s[name]
+        return iv if name in CONST_RATE_STREAMS else iv / self.rate_mult
 
     def set_interval_us(self, name: str, interval_us: float, t_s: float) -> None:
         """SET_MESSAGE_INTERVAL semantics: -1 off, 0 default, > 0 interval in microseconds."""
@@ -68,11 +105,13 @@ class Scheduler:
         else:
             self.interval_s[name] = interval_us * 1e-6
         self.next_due_s[name] = t_s
+        self._update_rate_mult()
 
     def due(self, t_s: float) -> list[str]:
         """Streams due at ``t_s``; advances their due times (no burst catch-up after a gap)."""
         out = []
-        for name, iv in self.interval_s.items():
+        for name in self.interval_s:
+            iv = self.effective_interval_s(name)
             if iv > 0.0 and t_s >= self.next_due_s[name] - 1e-9:
                 out.append(name)
                 nxt = self.next_due_s[name] + iv

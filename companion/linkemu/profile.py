@@ -32,6 +32,9 @@ class LinkSection:
     capacity_bytes_s: float = _spec(nonneg=True)  # B/s of datagram bytes on air, 0 = unlimited
     duplex: str = _spec(choices=("full", "half"))  # half: both directions share the capacity
     description: str = _spec(required=False, default="")
+    # B/s: PX4's MAV_X_RATE on the port the radio hangs on; PX4 slows its streams to fit it
+    # (Mavlink::update_rate_mult), and `companion demo --link` gives it to the mock; 0 = none
+    autopilot_data_rate_bytes_s: float = _spec(nonneg=True, required=False, default=0.0)
 
 
 @dataclass(frozen=True, slots=True)

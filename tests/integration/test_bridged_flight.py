@@ -71,7 +71,7 @@ def test_demo_over_a_200_ms_round_trip_with_the_radio_config(tmp_path: Path) -> 
 
 
 def test_demo_link_gives_the_plan_the_radios_capacity_and_the_target_reports() -> None:
-    from companion.cli import _link_capacity_from
+    from companion.demo_cli import _link_capacity_from
     from companion.config import load_config
     from companion.demo import TARGET_FRAME_B, TARGET_RATE_HZ
     from companion.linkemu.profile import load_profile

@@ -1,0 +1,45 @@
+"""`companion demo --link NAME` without --config flies the radio's Case 2 flight, and the target
+reports in the 40 B message on a narrow radio (issue 13: the judged command names no config)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from companion.demo_cli import NARROW_LINK_BYTES_S, demo_flight_for_link
+from companion.config import ConfigError, load_config
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_no_link_keeps_the_plain_demo() -> None:
+    assert demo_flight_for_link(None, None, "auto") == (None, "follow_target")
+    assert demo_flight_for_link(None, None, "local_position_ned") == (None, "local_position_ned")
+
+
+def test_a_sik_radio_gets_the_radio_config_and_the_small_target_message() -> None:
+    cfg, msg = demo_flight_for_link("sik57600", None, "auto")
+    assert msg == "local_position_ned"
+    assert cfg is not None and Path(cfg.source).name == "mock_case2_radio.toml"
+    assert cfg.link.capacity_bytes_s == 5760.0 < NARROW_LINK_BYTES_S
+    assert cfg.link.other_downlink_bytes_s == 20 * 40.0  # 20 Hz x 40 B on the same radio
+    assert cfg.predictor.link_delay == "rtt" and cfg.predictor.bridge_hz > 0
+
+
+def test_a_wide_link_keeps_follow_target_and_an_explicit_choice_wins() -> None:
+    assert demo_flight_for_link("wifi", None, "auto")[1] == "follow_target"
+    cfg, msg = demo_flight_for_link("sik57600", None, "follow_target")
+    assert msg == "follow_target" and cfg is not None
+    assert cfg.link.other_downlink_bytes_s == 20 * 105.0
+
+
+def test_an_explicit_config_is_flown_as_given() -> None:
+    own = load_config(ROOT / "configs" / "mock_case2.toml")
+    cfg, _ = demo_flight_for_link("sik57600", own, "auto")
+    assert cfg is not None and Path(cfg.source).name == "mock_case2.toml"
+
+
+def test_a_bad_profile_is_one_config_error() -> None:
+    with pytest.raises(ConfigError, match="nope"):
+        demo_flight_for_link("nope", None, "auto")
