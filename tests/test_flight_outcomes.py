@@ -204,3 +204,19 @@ def test_no_setpoints_once_the_landing_is_accepted_or_shown() -> None:
         for _ in range(150):
             s.sample()
         assert not [a for a in s.actions[n:] if isinstance(a, SetpointAction)], taken
+
+
+def test_a_stop_during_the_spool_up_sends_no_more_thrust_ramp() -> None:
+    """On the ground (spool-up) an unanswered AUTO.LAND keeps PX4 in OFFBOARD with the entry
+    setpoint (zero thrust), never with a thrust ramp that could lift the vehicle off."""
+    s = Script(FlightOptions(duration_s=1.0, settle_s=0.2))
+    s.to_flying()
+    s.until(lambda a: isinstance(a, SetpointAction) and a.cause == "spoolup")
+    assert s.core.sub_phase == "spoolup"
+    s.feed(StopRequest("interrupted"))
+    n = len(s.actions)
+    for _ in range(100):  # 1 s, the land unanswered; the scripted vehicle stays on the ground
+        s.p_ned_m = (0.0, 0.0, 0.0)
+        s.sample()
+    sent = [a for a in s.actions[n:] if isinstance(a, SetpointAction)]
+    assert sent and all(a.cause == "entry" and a.thrust_norm == 0.0 for a in sent)

@@ -222,7 +222,7 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin, GatesMixin):
         """Between state samples: a control step on the predictor's bridge, at bridge_hz."""
         if self._now_s is None or e.t_s > self._now_s:
             self._now_s = e.t_s
-        flying = self.phase == "flying" or (self._land_not_taken() and self._app is not None)
+        flying = self.phase == "flying" or (self._land_not_taken() and self._airborne_control())
         if self.bridge_hz <= 0.0 or not flying or self._pos is None \
                 or self._t_ctl_s is None or e.t_s - self._t_ctl_s < 1.0 / self.bridge_hz - 1e-9:
             return
@@ -259,9 +259,9 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin, GatesMixin):
             self._control(e, t, target, out)
         elif self.phase == "landing":
             if self._land_not_taken():  # PX4 still flies our setpoints: keep them coming
-                if self._app is not None:
+                if self._airborne_control():
                     self._control(e, t, target, out)
-                else:  # armed on the ground (a stop while arming): the entry setpoint
+                else:  # on the ground (a stop while arming or spooling up): no thrust ramp
                     self._entry_setpoint(t, out)
             if self._land_t_s is not None and t - self._land_t_s > self.cfg.flight.land_timeout_s:
                 self._finish(False, f"no disarm within {self.cfg.flight.land_timeout_s} s of "
@@ -383,6 +383,10 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin, GatesMixin):
         """
         return self.phase == "landing" and "land" in self._pending and self.mode == "OFFBOARD" \
             and self.trip is None
+
+    def _airborne_control(self) -> bool:
+        """The paper's controller flies the vehicle (past the spool-up on the ground)."""
+        return self._app is not None and self.sub_phase != "spoolup"
 
     def _land(self, why: str, out: list[Action]) -> None:
         self._pending.clear()
