@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import heapq
+import struct
 from dataclasses import asdict, dataclass, replace
 from typing import Any
 
@@ -48,6 +49,9 @@ class FaultProfile:
     duplicate_gap_s: float = 0.001  # the copy arrives this much after the original, s
     blackout_start_s: float = 0.0  # start of the blackout, s after the relay started
     blackout_s: float = 0.0  # length of the blackout (0: none); everything in it is dropped
+    # the first this many datagrams carrying a DO_SET_MODE to AUTO.LAND (COMMAND_LONG 176 with
+    # param2 4, param3 6) are dropped: a landing command lost, deterministically
+    drop_land_commands: int = 0
 
     def __post_init__(self) -> None:
         for name in ("loss", "reorder", "duplicate"):
@@ -72,6 +76,7 @@ class FaultStats:
     blacked_out: int = 0  # dropped inside the blackout window
     reordered: int = 0
     duplicated: int = 0
+    land_commands_dropped: int = 0  # by FaultProfile.drop_land_commands
     delivered: int = 0  # datagrams handed out by pop_due (copies included)
 
 
@@ -100,6 +105,9 @@ class FaultModel:
         u_loss, u_delay, u_reorder, u_dup = self.rng.random(4)
         if p.in_blackout(t_s):
             self.stats.blacked_out += 1
+            return
+        if self.stats.land_commands_dropped < p.drop_land_commands and carries_land_command(data):
+            self.stats.land_commands_dropped += 1
             return
         if u_loss < p.loss:
             self.stats.lost += 1
@@ -130,6 +138,24 @@ class FaultModel:
 
     def pending(self) -> int:
         return len(self._heap)
+
+
+def carries_land_command(data: bytes) -> bool:
+    """A MAVLink 2 COMMAND_LONG DO_SET_MODE (176) to AUTO.LAND (param2 4, param3 6) in ``data``."""
+    i = 0
+    while i + 12 <= len(data):
+        if data[i] != 0xFD:
+            i += 1
+            continue
+        n, flags = data[i + 1], data[i + 2]
+        msgid = data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16)
+        payload = data[i + 10:i + 10 + n] + bytes(max(0, 33 - n))  # trailing zeros trimmed
+        if msgid == 76 and len(payload) >= 33:
+            params = struct.unpack_from("<7fH", payload)
+            if params[7] == 176 and params[1] == 4.0 and params[2] == 6.0:
+                return True
+        i += 10 + n + 2 + (13 if flags & 1 else 0)
+    return False
 
 
 class FaultPair:

@@ -29,7 +29,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from sitl_mock.launch import ROOT, free_udp_ports, start_mock
 
 from .mavclient import MAIN_OFFBOARD, Client, custom_mode
-from .relay import PROFILES, RelayThread
+from .relay import PROFILES, FaultProfile, RelayThread
 
 pytestmark = [pytest.mark.faults, pytest.mark.integration]
 
@@ -249,3 +249,30 @@ def test_companion_flies_and_lands_through_ten_percent_loss(tmp_path: Path) -> N
     assert s["offboard_failsafes"] == 0 and s["tracking_s"] >= 4.0 - 0.02
     assert stats["a_to_b"]["lost"] > 0 and stats["b_to_a"]["lost"] > 0, stats
     assert "offboard setpoints lost" not in err
+
+
+def test_a_lost_landing_command_is_no_offboard_failsafe(tmp_path: Path) -> None:
+    """The first three DO_SET_MODE AUTO.LAND datagrams are dropped (the session re-sends every
+    0.5 s): PX4 (the mock) stays in OFFBOARD 1.5 s longer than COM_OF_LOSS_T (1 s) allows
+    without setpoints, so the companion must fly on until the landing is taken (seen in CI
+    over 10 % loss: "autopilot left OFFBOARD for AUTO.LOITER while our AUTO.LAND was pending")."""
+    listen = free_udp_ports(1)[0]
+    with RelayThread(("127.0.0.1", listen), None,
+                     a_to_b=FaultProfile(drop_land_commands=3), seed=1) as relay:
+        mock = start_mock("--seed", "7", "--target-rate", "20",
+                          "--onboard-remote", f"127.0.0.1:{relay.b_port}")
+        comp = None
+        try:
+            comp = Companion(f"udpin:127.0.0.1:{listen}", tmp_path, "--duration", "2")
+            s = comp.summary(timeout_s=120)
+        finally:
+            if comp is not None:
+                comp.kill()
+            _out, err = mock.stop()
+        stats = relay.stats()
+    assert stats["a_to_b"]["land_commands_dropped"] == 3, stats
+    assert comp.proc.returncode == 0, comp.text()[-3000:]
+    assert s["landed"] is True and s["reason"] == "landed and disarmed"
+    assert s["offboard_failsafes"] == 0, comp.text()[-2000:]
+    assert "offboard setpoints lost" not in err
+    assert "while our AUTO.LAND was pending" not in comp.text()

@@ -148,3 +148,15 @@ def test_pymavlink_heartbeat_stream_through_the_relay_both_ways() -> None:
     assert ba["received"] == len(got_b) and len(got_a) == ba["delivered"]
     assert ba["delivered"] == ba["received"] - ba["lost"]
     assert set(got_a) <= set(got_b) <= set(range(200))
+
+
+def test_drop_land_commands_drops_only_the_first_n_landing_commands() -> None:
+    mav = mavlink.MAVLink(None, 255, 191)
+    land = mav.command_long_encode(1, 1, 176, 0, 1, 4, 6, 0, 0, 0, 0).pack(mav)
+    offboard = mav.command_long_encode(1, 1, 176, 0, 1, 6, 0, 0, 0, 0, 0).pack(mav)
+    model = FaultModel(FaultProfile(drop_land_commands=2), np.random.default_rng(0))
+    for i, data in enumerate((offboard, land, land, offboard, land, land)):
+        model.push(0.001 * i, data)
+    out = model.pop_due(1.0)
+    assert out == [offboard, offboard, land, land]
+    assert model.stats.land_commands_dropped == 2
