@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from companion.demo_cli import NARROW_LINK_BYTES_S, demo_flight_for_link
 from companion.config import ConfigError, load_config
+from companion.demo_cli import NARROW_LINK_BYTES_S, demo_flight_for_link
 
 ROOT = Path(__file__).resolve().parents[1]
 

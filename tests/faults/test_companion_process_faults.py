@@ -228,21 +228,29 @@ def test_mock_restart_in_flight_is_noticed_and_never_rearmed(tmp_path: Path) -> 
     assert not set(late_tx) - {0}, late_tx  # HEARTBEAT (0) only
 
 
-def test_companion_flies_and_lands_through_ten_percent_loss(tmp_path: Path) -> None:
+def fly_through_relay(tmp_path: Path, duration_s: float, mock_args: tuple[str, ...],
+                      seed: int, **faults: FaultProfile) -> tuple[Any, dict, str, dict]:
+    """The companion flies the mock through a fault relay: (companion, summary, mock stderr,
+    relay stats)."""
     listen = free_udp_ports(1)[0]
-    with RelayThread(("127.0.0.1", listen), None, a_to_b=PROFILES["loss10"],
-                     b_to_a=PROFILES["loss10"], seed=3) as relay:
-        mock = start_mock("--speed", "2", "--seed", "7", "--target-rate", "20",
+    with RelayThread(("127.0.0.1", listen), None, seed=seed, **faults) as relay:
+        mock = start_mock(*mock_args, "--seed", "7", "--target-rate", "20",
                           "--onboard-remote", f"127.0.0.1:{relay.b_port}")
         comp = None
         try:
-            comp = Companion(f"udpin:127.0.0.1:{listen}", tmp_path, "--duration", "4")
+            comp = Companion(f"udpin:127.0.0.1:{listen}", tmp_path, "--duration", f"{duration_s:g}")
             s = comp.summary(timeout_s=120)
         finally:
             if comp is not None:
                 comp.kill()
             _out, err = mock.stop()
         stats = relay.stats()
+    return comp, s, err, stats
+
+
+def test_companion_flies_and_lands_through_ten_percent_loss(tmp_path: Path) -> None:
+    comp, s, err, stats = fly_through_relay(tmp_path, 4.0, ("--speed", "2"), 3,
+                                            a_to_b=PROFILES["loss10"], b_to_a=PROFILES["loss10"])
     assert comp.proc.returncode == 0, comp.text()[-3000:]
     assert "Traceback" not in comp.text()
     assert s["landed"] is True and s["reason"] == "landed and disarmed"
@@ -256,20 +264,8 @@ def test_a_lost_landing_command_is_no_offboard_failsafe(tmp_path: Path) -> None:
     0.5 s): PX4 (the mock) stays in OFFBOARD 1.5 s longer than COM_OF_LOSS_T (1 s) allows
     without setpoints, so the companion must fly on until the landing is taken (seen in CI
     over 10 % loss: "autopilot left OFFBOARD for AUTO.LOITER while our AUTO.LAND was pending")."""
-    listen = free_udp_ports(1)[0]
-    with RelayThread(("127.0.0.1", listen), None,
-                     a_to_b=FaultProfile(drop_land_commands=3), seed=1) as relay:
-        mock = start_mock("--seed", "7", "--target-rate", "20",
-                          "--onboard-remote", f"127.0.0.1:{relay.b_port}")
-        comp = None
-        try:
-            comp = Companion(f"udpin:127.0.0.1:{listen}", tmp_path, "--duration", "2")
-            s = comp.summary(timeout_s=120)
-        finally:
-            if comp is not None:
-                comp.kill()
-            _out, err = mock.stop()
-        stats = relay.stats()
+    comp, s, err, stats = fly_through_relay(tmp_path, 2.0, (), 1,
+                                            a_to_b=FaultProfile(drop_land_commands=3))
     assert stats["a_to_b"]["land_commands_dropped"] == 3, stats
     assert comp.proc.returncode == 0, comp.text()[-3000:]
     assert s["landed"] is True and s["reason"] == "landed and disarmed"

@@ -71,9 +71,9 @@ def test_demo_over_a_200_ms_round_trip_with_the_radio_config(tmp_path: Path) -> 
 
 
 def test_demo_link_gives_the_plan_the_radios_capacity_and_the_target_reports() -> None:
-    from companion.demo_cli import _link_capacity_from
     from companion.config import load_config
     from companion.demo import TARGET_FRAME_B, TARGET_RATE_HZ
+    from companion.demo_cli import _link_capacity_from
     from companion.linkemu.profile import load_profile
 
     radio = load_config(ROOT / "configs" / "mock_case2_radio.toml")
