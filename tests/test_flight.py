@@ -265,6 +265,33 @@ def test_approach_reference_converges_exponentially_on_a_moving_goal() -> None:
     assert math.dist(s.p_ned_m, (math.sin(10.0), math.cos(10.0), -2.0)) < 1e-4
 
 
+def test_approach_meets_the_paper_target_from_every_start_phase() -> None:
+    """The target of (40) accelerates at 1.0-1.1 m/s^2; with the flight's 1.5 m/s^2 bound on the
+    approach (px4_sitl.toml) the approach once settled into an orbit 1 m behind it in 8 of 64
+    start phases and never handed over (seen on PX4 SITL).  Now every phase meets it in < 6 s."""
+    ap = ApproachParams(1.0, accel_m_s2=1.5)
+
+    def goal(t: float) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        return ((math.sin(t), math.cos(t), -(2.0 + 0.5 * math.sin(t))),
+                (math.cos(t), -math.sin(t), -0.5 * math.cos(t)))
+
+    worst = 0.0
+    for i in range(64):
+        t0 = i * 2.0 * math.pi / 64
+        s = start_approach(t0, (0.0, 0.0, -2.0))
+        met = None
+        for k in range(1, 7500):  # 60 s at PX4's 8 ms samples
+            t = t0 + k * 0.008
+            g, gv = goal(t)
+            s = approach_step(ap, s, t, g, gv)
+            if math.dist(s.p_ned_m, g) < 0.003 and math.dist(s.v_ned_m_s, gv) < 0.02:
+                met = t - t0
+                break
+        assert met is not None, f"start phase {t0:.2f} rad: the approach never met the target"
+        worst = max(worst, met)
+    assert worst < 6.0
+
+
 def test_paper_observer_without_conditioning_flies_the_same_phases() -> None:
     from companion.config import replace_section
 

@@ -5,11 +5,17 @@ forces that saturate thrust and rates.  So take-off and approach are flown by th
 controller on a synthetic reference that starts at the vehicle's own position at rest and moves
 towards a goal (first straight up to the take-off altitude, then the target) with
 
-    v_des = v_goal + sat(k (p_goal - p_a), v_max),      |v_a(k+1) - v_a(k)| <= a_max dt,
+    v_des = v_goal + sat(k (p_goal - p_a), v_max),
+    v_a(k+1) = v_a(k) + (v_goal(k+1) - v_goal(k)) + sat(v_des - v_a(k) - (v_goal(k+1) - v_goal(k)), a_max dt),
 
-i.e. at most ``v_max`` relative to the goal, with bounded acceleration (so p_d is C^1 and p_d_dot
-continuous: no jump reaches the observer (20) or the filters (17), (31)), and exponential
-convergence with rate ``k`` once close (the error obeys e' = -k e while nothing saturates).
+i.e. at most ``v_max`` relative to the goal, with the goal's own acceleration taken in full and
+at most ``a_max`` more relative to it (so p_d is C^1 and p_d_dot continuous: no jump reaches the
+observer (20) or the filters (17), (31)), and exponential convergence with rate ``k`` once close
+(the error obeys e' = -k e while nothing saturates).  Why the goal's acceleration is not under the
+bound: a target circling as (40) accelerates at 1.0-1.1 m/s^2; with a bound of 1.5 m/s^2 on the
+total, the approach settled in 8 of 64 start phases into an orbit 1 m behind the target and
+never met it (seen on PX4 SITL: "approach did not meet the target within 60 s").  Relative to
+the goal, the error is then a double integrator under a bounded correction, which converges.
 Pure: the state is a value and time is a parameter.
 """
 
@@ -34,6 +40,7 @@ class ApproachState(NamedTuple):
     p_ned_m: Vec3  # p_a
     v_ned_m_s: Vec3  # v_a
     goal_ned_m: Vec3 | None = None  # the goal at t_s (None: just started or goal switched)
+    goal_v_ned_m_s: Vec3 | None = None  # the goal's velocity over the last step (None: as above)
 
 
 def start_approach(t_s: float, p_ned_m: Vec3,
@@ -62,6 +69,10 @@ def approach_step(
         goal_v = goal_v_ned_m_s
     else:
         goal_v = tuple((goal_p_ned_m[i] - prev[i]) / dt for i in range(3))  # type: ignore[assignment]
+    gv_prev = s.goal_v_ned_m_s
+    if gv_prev is not None:  # the goal's own velocity change, taken in full
+        v = (v[0] + goal_v[0] - gv_prev[0], v[1] + goal_v[1] - gv_prev[1],
+             v[2] + goal_v[2] - gv_prev[2])
     e = [prev[i] - p[i] for i in range(3)]
     fb = [ap.gain_1_s * x for x in e]
     n = math.sqrt(fb[0] ** 2 + fb[1] ** 2 + fb[2] ** 2)
@@ -74,12 +85,16 @@ def approach_step(
         dv = [x * lim / nd for x in dv]
     v_new = (v[0] + dv[0], v[1] + dv[1], v[2] + dv[2])
     p_new = (p[0] + v_new[0] * dt, p[1] + v_new[1] * dt, p[2] + v_new[2] * dt)
-    return ApproachState(t_s, p_new, v_new, goal_p_ned_m)
+    return ApproachState(t_s, p_new, v_new, goal_p_ned_m, tuple(goal_v))  # type: ignore[arg-type]
 
 
-def switch_goal(s: ApproachState) -> ApproachState:
-    """Forget the previous goal (its displacement to a new goal is no velocity)."""
-    return s._replace(goal_ned_m=None)
+def switch_goal(s: ApproachState, keep_goal_velocity: bool = False) -> ApproachState:
+    """Forget the previous goal (its displacement to a new goal is no velocity); with
+    ``keep_goal_velocity`` (the same goal, whose displacement is no velocity, as raw reports'
+    staircase) keep its last velocity, so the change of the given velocity is fed forward."""
+    if keep_goal_velocity:
+        return s._replace(goal_ned_m=None)
+    return s._replace(goal_ned_m=None, goal_v_ned_m_s=None)
 
 
 def distance_m(a: Vec3, b: Vec3) -> float:

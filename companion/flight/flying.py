@@ -152,7 +152,7 @@ class FlyingMixin:
                 out.append(NoteAction("phase", "take-off altitude reached; approaching the target"))
         elif target is not None:
             if self.raw_reports:  # a staircase's displacement is no velocity: use the estimate
-                self._app = switch_goal(self._app)
+                self._app = switch_goal(self._app, keep_goal_velocity=True)
             self._app = approach_step(self.ap, self._app, t, target.p_ned_m, target.v_ned_m_s)
             if distance_m(self._app.p_ned_m, target.p_ned_m) < self.handover[0] and \
                     distance_m(self._app.v_ned_m_s, target.v_ned_m_s) < self.handover[1]:
