@@ -51,6 +51,8 @@ class VehicleModel:
     hover_thrust_norm: float = _spec(nonneg=True, required=False, default=0.0)
     # the lead on the sent rates is rate_lead_scale x rate_loop_tau_s (1: invert the lag; 0: off)
     rate_lead_scale: float = _spec(nonneg=True, required=False, default=1.0)
+    # low-pass on Omega_hat (37) ahead of the trigger (36) and the sent rates, Hz (0: off, the paper)
+    rate_command_filter_hz: float = _spec(nonneg=True, required=False, default=0.0)
 
 
 @dataclass(frozen=True, slots=True)

@@ -45,6 +45,7 @@ def controller_params(cfg: Config) -> ControllerParams:
         min_lift_n=cfg.limits.min_lift_frac * cfg.vehicle.nominal_mass_kg * cfg.vehicle.gravity_m_s2,
         rate_lead_s=cfg.vehicle.rate_lead_scale * cfg.vehicle.rate_loop_tau_s,
         rate_lead_filter_hz=cfg.vehicle.rate_lead_filter_hz,
+        omega_filter_hz=cfg.vehicle.rate_command_filter_hz,
         alpha_dot_measured=cfg.gains.alpha_dot == "measured",
         pi1_0_m=cfg.observer.pi1_0_m,
         pi2_0_m=cfg.observer.pi2_0_m,

@@ -79,6 +79,12 @@ class ControllerParams:
     tilt_max_rad: float = 0.0
     min_lift_n: float = 0.0
     rate_lead_filter_hz: float = 8.0
+    # First-order low-pass on Omega_hat (37) ahead of the trigger (36) and of what is sent, Hz
+    # (0 = off, the paper).  Why: on an estimated state (PX4's EKF2) the differentiations of
+    # filters (17), (31) and of D_hat (28) put 0.5-0.7 rad/s of 4-20 Hz noise into the roll of
+    # Omega_hat (measured, docs/px4-sitl.md); the autopilot's rate loop does not follow it,
+    # but (36) fires on it, and each sample sent is integrated into attitude until the next.
+    omega_filter_hz: float = 0.0
     # alpha_dot from the DSC filter (17) (the paper), or from the measured velocity:
     # alpha_dot = -K_1 (v - p_d_dot) + p_d_ddot, d/dt of alpha_bar (19) with the measured v in
     # place of the differentiated position.  Why: filter (17) differentiates e_p, and filter (31)
@@ -135,6 +141,7 @@ class ControllerState(NamedTuple):
     # eta_hat holds D_hat itself and eta_goal the previous -(f + m_o g e3 + Theta^T varpi)
     v_do_prev_m_s: Vec3 | None = None
     t_do_prev_s: float | None = None  # Measurement.t_do_s of the sample behind v_do_prev_m_s
+    omega_hat_lpf_rad_s: Vec3 = (0.0, 0.0, 0.0)  # Omega_hat low-passed (omega_filter_hz)
 
 
 class StepOutput(NamedTuple):
@@ -366,6 +373,14 @@ def step(
     if lim > 0.0:
         omx, omy, omz = _clamp(omx, lim), _clamp(omy, lim), _clamp(omz, lim)
 
+    omega_raw = (omx, omy, omz)
+    if p.omega_filter_hz > 0.0 and s.t_last_tx_s is not None and dt_s > 0.0:
+        c_f = 1.0 - math.exp(-2.0 * math.pi * p.omega_filter_hz * dt_s)
+        of = s.omega_hat_lpf_rad_s
+        omx, omy, omz = of[0] + c_f * (omx - of[0]), of[1] + c_f * (omy - of[1]), of[2] + c_f * (omz - of[2])
+    elif p.omega_filter_hz > 0.0 and s.t_last_tx_s is not None:
+        omx, omy, omz = s.omega_hat_lpf_rad_s
+
     # 8. trigger (36) on b = Omega_held - Omega_hat, and the transmission policy
     oh = s.omega_held_rad_s
     bx, by, bz = oh[0] - omx, oh[1] - omy, oh[2] - omz
@@ -426,10 +441,10 @@ def step(
     new_state = ControllerState(
         t_s, ObserverState(p1, p2), al, fd, eta, theta, varpi, e_v, eta_goal,
         omega_held, thrust_held, t_last, (omx, omy, omz), om_rate, v_do,
-        t_do if v_do is not None else None,
+        t_do if v_do is not None else None, (omx, omy, omz),
     )
     out = StepOutput(
-        bool(cause), cause, thrust_applied, omega_held, thrust, (omx, omy, omz), value,
+        bool(cause), cause, thrust_applied, omega_held, thrust, omega_raw, value,
         (vdx, vdy, vdz), (epx, epy, epz), e_v, (dhx, dhy, dhz), (tvx, tvy, tvz), (rdx, rdy, rdz),
     )
     return new_state, out
