@@ -215,6 +215,8 @@ class FlightConfig:
     # acceleration bound of the take-off / approach reference, m/s^2 (its steps reach the body
     # rates through alpha_dot and filter (31): a slow vehicle wants it gentle)
     approach_accel_m_s2: float = _spec(positive=True, required=False, default=1.5)
+    # lag on the approach reference's acceleration, s (0: none): p_d C^2 (flight/approach.py)
+    approach_accel_tau_s: float = _spec(nonneg=True, required=False, default=0.0)
     # no target report within this (autopilot time, from the first state sample): not arming,
     # the run ends non-zero (--reference builtin needs no target), s
     target_timeout_s: float = _spec(positive=True, required=False, default=10.0)

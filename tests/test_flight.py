@@ -292,6 +292,36 @@ def test_approach_meets_the_paper_target_from_every_start_phase() -> None:
     assert worst < 6.0
 
 
+def test_approach_acceleration_lag_makes_the_reference_c2_and_still_meets_the_target() -> None:
+    """With accel_tau_s the approach's acceleration moves continuously (bounded jerk): a kink of
+    v_a was a step of alpha_dot, i.e. a spike of Omega_hat through filter (31)."""
+    def goal(t: float) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        return ((math.sin(t), math.cos(t), -(2.0 + 0.5 * math.sin(t))),
+                (math.cos(t), -math.sin(t), -0.5 * math.cos(t)))
+
+    def fly(tau: float) -> tuple[float, float | None]:
+        ap = ApproachParams(1.0, accel_m_s2=1.0, accel_tau_s=tau)
+        s = start_approach(3.0, (0.0, 0.0, -2.0))
+        a_prev, v_prev, jerk, met = None, s.v_ned_m_s, 0.0, None
+        for k in range(1, 5000):
+            t = 3.0 + k * 0.008
+            g, gv = goal(t)
+            s = approach_step(ap, s, t, g, gv)
+            a = [(s.v_ned_m_s[i] - v_prev[i]) / 0.008 for i in range(3)]
+            if a_prev is not None:
+                jerk = max(jerk, math.dist(a, a_prev) / 0.008)
+            a_prev, v_prev = a, s.v_ned_m_s
+            if met is None and math.dist(s.p_ned_m, g) < 0.003 and math.dist(s.v_ned_m_s, gv) < 0.02:
+                met = t - 3.0
+        return jerk, met
+
+    jerk_off, met_off = fly(0.0)
+    jerk_on, met_on = fly(0.2)
+    assert jerk_off > 50.0  # m/s^3: the acceleration steps within one 8 ms step
+    assert jerk_on < 20.0
+    assert met_off is not None and met_on is not None and met_on < 10.0
+
+
 def test_paper_observer_without_conditioning_flies_the_same_phases() -> None:
     from companion.config import replace_section
 

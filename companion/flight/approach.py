@@ -33,6 +33,12 @@ class ApproachParams:
     speed_m_s: float  # v_max: speed relative to the goal (flight.approach_speed_m_s)
     gain_1_s: float = 2.0  # k: convergence rate near the goal, 1/s
     accel_m_s2: float = 3.0  # a_max: above the target's own acceleration (paper (40): ~1.1)
+    # time constant of a first-order lag on p_a's acceleration, s (0: none).  Why: each kink of
+    # v_a (the bounded correction switching on, off or turning) is a step of alpha_dot through
+    # filter (17), and filter (31) turns a 1 m/s^2 step into ~2.7 rad/s of Omega_hat (37) for
+    # tens of ms (Table II's zeta_v, 0.85 kg): on PX4 that spike saturated the rates and tripped
+    # the supervisor at the approach's start.  The lag makes p_a C^2.
+    accel_tau_s: float = 0.0
 
 
 class ApproachState(NamedTuple):
@@ -41,6 +47,7 @@ class ApproachState(NamedTuple):
     v_ned_m_s: Vec3  # v_a
     goal_ned_m: Vec3 | None = None  # the goal at t_s (None: just started or goal switched)
     goal_v_ned_m_s: Vec3 | None = None  # the goal's velocity over the last step (None: as above)
+    a_ned_m_s2: Vec3 = (0.0, 0.0, 0.0)  # p_a's acceleration over the last step (accel_tau_s > 0)
 
 
 def start_approach(t_s: float, p_ned_m: Vec3,
@@ -63,6 +70,7 @@ def approach_step(
     if not dt > 0.0:
         return s
     p, v = s.p_ned_m, s.v_ned_m_s
+    v_start = v
     prev = s.goal_ned_m
     if prev is None:
         prev = goal_p_ned_m
@@ -84,8 +92,14 @@ def approach_step(
     if nd > lim:
         dv = [x * lim / nd for x in dv]
     v_new = (v[0] + dv[0], v[1] + dv[1], v[2] + dv[2])
+    a_new = s.a_ned_m_s2
+    if ap.accel_tau_s > 0.0:  # the acceleration asked for, lagged
+        c = 1.0 - math.exp(-dt / ap.accel_tau_s)
+        a_new = tuple(a_new[i] + c * ((v_new[i] - v_start[i]) / dt - a_new[i])  # type: ignore[assignment]
+                      for i in range(3))
+        v_new = (v_start[0] + a_new[0] * dt, v_start[1] + a_new[1] * dt, v_start[2] + a_new[2] * dt)
     p_new = (p[0] + v_new[0] * dt, p[1] + v_new[1] * dt, p[2] + v_new[2] * dt)
-    return ApproachState(t_s, p_new, v_new, goal_p_ned_m, tuple(goal_v))  # type: ignore[arg-type]
+    return ApproachState(t_s, p_new, v_new, goal_p_ned_m, tuple(goal_v), a_new)  # type: ignore[arg-type]
 
 
 def switch_goal(s: ApproachState, keep_goal_velocity: bool = False) -> ApproachState:

@@ -126,7 +126,8 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin, GatesMixin):
         self.handover = (max(options.handover_m, 0.06) if raw else options.handover_m,
                          max(options.handover_m_s, 0.3) if raw else options.handover_m_s)
         self.ap = ApproachParams(cfg.flight.approach_speed_m_s,
-                                 accel_m_s2=cfg.flight.approach_accel_m_s2)
+                                 accel_m_s2=cfg.flight.approach_accel_m_s2,
+                                 accel_tau_s=cfg.flight.approach_accel_tau_s)
         self.phase = "connect"
         self.sub_phase = ""  # climb / approach / track while flying
         self.metrics = TrackingMetrics(options.settle_s)
