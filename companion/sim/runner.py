@@ -61,6 +61,7 @@ def run(
     step_ns: list[int] | None = None,
     uplink_delay_s: float = 0.0,
     state_rate_hz: float = 0.0,
+    uplink_jitter_s: float = 0.0,
 ) -> SimResult:
     """Simulate ``cfg`` in lockstep; one ``seed`` gives one run, bit for bit.
 
@@ -74,6 +75,9 @@ def run(
     at that rate (as a narrow downlink delivers it) while the controller still runs every step:
     without a predictor the controller holds the newest sample; with one, the predictor bridges
     from the newest sample to now (and on over its horizon) with the commands already sent.
+    ``uplink_jitter_s`` > 0: each *transmitted* command waits ``uplink_delay_s`` plus a uniform
+    draw in [0, jitter] (seeded by ``seed``), delivered in order, as a serial radio's TDM wait
+    (configs/links/sik57600.toml); the vehicle flies the newest delivered command.
     """
     sim = cfg.simulation
     dt = sim.dt_s
@@ -107,6 +111,9 @@ def run(
     if delay_steps < 0:
         raise ValueError(f"uplink delay must be >= 0, got {uplink_delay_s}")
     pending: list[tuple[float, tuple[float, float, float]]] = []
+    rng_link = np.random.default_rng(np.random.SeedSequence([seed, 13]))
+    in_flight: list[tuple[float, float, tuple[float, float, float]]] = []  # (arrival, T, Omega)
+    delivered: tuple[float, tuple[float, float, float]] | None = None
     state_every = 1 if state_rate_hz <= 0.0 else max(1, int(round(1.0 / (state_rate_hz * dt))))
     sample = pr.Sample(x0.p_ned_m, x0.v_ned_m_s, x0.r_body_to_ned, 0.0)  # the newest one
     bridge = pr.BridgeState()
@@ -195,7 +202,20 @@ def run(
             break
         if k + 1 < n:
             thrust_cmd, omega_cmd = out.thrust_n, out.omega_frd_rad_s
-            if delay_steps:  # the vehicle gets the command of delay_steps ago (the first, held,
+            if uplink_jitter_s > 0.0:
+                if out.transmit:
+                    arrive = t + uplink_delay_s + float(rng_link.uniform(0.0, uplink_jitter_s))
+                    if in_flight:
+                        arrive = max(arrive, in_flight[-1][0])  # in order, as a serial link
+                    in_flight.append((arrive, thrust_cmd, omega_cmd))
+                while in_flight and in_flight[0][0] <= t + 1e-12:
+                    _, th, omg = in_flight.pop(0)
+                    delivered = (th, omg)
+                thrust_cmd, omega_cmd = delivered if delivered is not None else (0.0, (0.0, 0.0, 0.0))
+                if delivered is None:
+                    thrust_cmd = out.thrust_n  # before the first command lands: the initial one
+                    omega_cmd = out.omega_frd_rad_s
+            elif delay_steps:  # the vehicle gets the command of delay_steps ago (the first, held,
                 pending.append((thrust_cmd, omega_cmd))  # until that much time has passed)
                 thrust_cmd, omega_cmd = pending[0]
                 if len(pending) > delay_steps:

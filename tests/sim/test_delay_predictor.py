@@ -49,3 +49,30 @@ def test_predictor_bridges_25_hz_state_across_a_50_ms_delay() -> None:
     # measured (20 s, seed 0): 3.3 m holding the sample without a predictor, 0.031-0.034 m bridged
     assert held["rmse_ep_m"] is None or held["rmse_ep_m"] > 0.3
     assert bridged["rmse_ep_m"] is not None and bridged["rmse_ep_m"] < 0.05
+
+
+def _jittered_flight(seed: int, jitter_s: float, **gains: object) -> dict:
+    """The radio config's loop (14 Hz state bridged, the predictor modelling the mean delay)
+    with every command waiting 30 ms + U(0, jitter) ms, in order, as over a SiK radio."""
+    cfg = load_config("configs/mock_case2_radio.toml")
+    cfg = replace_section(cfg, "simulation", dt_s=0.01)
+    cfg = replace_section(cfg, "vehicle", rate_delay_s=0.03 + jitter_s / 2, rate_lead_scale=0.0)
+    cfg = replace_section(cfg, "predictor", link_delay="none")
+    if gains:
+        cfg = replace_section(cfg, "gains", **gains)
+    res = run(cfg, ReportSettings(20.0, 0.005), seed=seed, uplink_delay_s=0.03, duration_s=15.0,
+              state_rate_hz=14.0, uplink_jitter_s=jitter_s)
+    return summarize(res, 5.0)
+
+
+@pytest.mark.slow
+def test_a_150_ms_wide_uplink_jitter_is_flown_without_the_lead_and_a_slower_observer() -> None:
+    """Issue 13: the uplink's variable wait.  Measured (15 s, seeds 0-2, 30 ms + U(0, 150) ms):
+    the radio config as shipped (its 20 ms lead, K_eta 10) 0.59, 0.18, 0.47 m at 32-60
+    setpoints/s; without the lead 0.16, 0.10, 0.14 m; without the lead and with K_eta 5 0.107,
+    0.074, 0.072 m at 12-13 setpoints/s.  Same seed, same flight."""
+    runs = [_jittered_flight(s, 0.15, k_eta_kg_s=(5.0, 5.0, 5.0)) for s in (0, 1, 2)]
+    assert all(r["rmse_ep_m"] is not None and r["rmse_ep_m"] < 0.15 for r in runs), runs
+    again = _jittered_flight(1, 0.15, k_eta_kg_s=(5.0, 5.0, 5.0))
+    assert (again["rmse_ep_m"], again["setpoints_per_s"]) == (runs[1]["rmse_ep_m"],
+                                                              runs[1]["setpoints_per_s"])
