@@ -81,7 +81,7 @@ class ControllerParams:
     rate_lead_filter_hz: float = 8.0
     # First-order low-pass on Omega_hat (37) ahead of the trigger (36) and of what is sent, Hz
     # (0 = off, the paper).  Why: on an estimated state (PX4's EKF2) the differentiations of
-    # filters (17), (31) and of D_hat (28) put 0.5-0.7 rad/s of 4-20 Hz noise into the roll of
+    # filters (17), (31) and of D_hat (28) put 0.5-0.7 rad/s of noise above 4 Hz into the roll of
     # Omega_hat (measured, docs/px4-sitl.md); the autopilot's rate loop does not follow it,
     # but (36) fires on it, and each sample sent is integrated into attitude until the next.
     omega_filter_hz: float = 0.0

@@ -211,10 +211,8 @@ def run(
                 while in_flight and in_flight[0][0] <= t + 1e-12:
                     _, th, omg = in_flight.pop(0)
                     delivered = (th, omg)
-                thrust_cmd, omega_cmd = delivered if delivered is not None else (0.0, (0.0, 0.0, 0.0))
-                if delivered is None:
-                    thrust_cmd = out.thrust_n  # before the first command lands: the initial one
-                    omega_cmd = out.omega_frd_rad_s
+                if delivered is not None:  # before the first lands: the initial one, at once
+                    thrust_cmd, omega_cmd = delivered
             elif delay_steps:  # the vehicle gets the command of delay_steps ago (the first, held,
                 pending.append((thrust_cmd, omega_cmd))  # until that much time has passed)
                 thrust_cmd, omega_cmd = pending[0]
