@@ -37,7 +37,7 @@ class ApproachParams:
     # v_a (the bounded correction switching on, off or turning) is a step of alpha_dot through
     # filter (17), and filter (31) turns a 1 m/s^2 step into ~2.7 rad/s of Omega_hat (37) for
     # tens of ms (Table II's zeta_v, 0.85 kg): on PX4 that spike saturated the rates and tripped
-    # the supervisor at the approach's start.  The lag makes p_a C^2.
+    # the supervisor early in the approach.  The lag makes p_a C^2.
     accel_tau_s: float = 0.0
 
 
