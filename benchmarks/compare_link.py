@@ -128,13 +128,12 @@ def fly_position_link(link: str, seed: int, mock_extra: list[str], fly_kw: dict[
     listens where the emulator delivers and sends to the emulator's companion side."""
     from position_baseline import fly
 
-    from companion.demo import _autopilot_data_rate, _link_ports, _start_link
+    from companion.demo import _link_ports, _start_link, mock_data_rate_args
     from sitl_mock.launch import start_mock
 
     ports = _link_ports()  # (where the mock sends: the emulator, where the client listens)
-    rate = _autopilot_data_rate(link)  # PX4's MAV_X_RATE on that radio, as the demo's rows get
     mock = start_mock(*mock_extra, "--onboard-remote", f"127.0.0.1:{ports[0]}",
-                      *(("--data-rate", f"{rate:g}") if rate > 0 else ()))
+                      *mock_data_rate_args(link))  # PX4's MAV_X_RATE there, as the demo's rows
     emulator = None
     report = None
     try:

@@ -62,9 +62,7 @@ def run_demo(duration_s: float, speed: float, log_dir: Path, verbose: bool,
     link_ports = _link_ports() if link is not None else None
     if link_ports is not None:  # the mock sends to the emulator, not to the companion
         mock_args += ("--onboard-remote", f"127.0.0.1:{link_ports[0]}")
-        rate = _autopilot_data_rate(link)
-        if rate > 0:  # PX4 slows its streams to its port's MAV_X_RATE: so does the mock
-            mock_args += ("--data-rate", f"{rate:g}")
+        mock_args += mock_data_rate_args(link)
     mock_args += DEMO_TRANSPORTS[transport]
     mock = start_mock("--speed", f"{speed:g}", "--seed", str(seed), "--truth", str(truth),
                       "--target-rate", f"{target_rate_hz:g}", "--target-noise", f"{TARGET_NOISE_M:g}",
@@ -103,14 +101,16 @@ def run_demo(duration_s: float, speed: float, log_dir: Path, verbose: bool,
     return summary, ok
 
 
-def _autopilot_data_rate(link: str) -> float:
-    """The profile's ``[link] autopilot_data_rate_bytes_s`` (PX4's MAV_X_RATE there), B/s."""
+def mock_data_rate_args(link: str) -> tuple[str, ...]:
+    """sitl-mock's ``--data-rate`` for the profile's ``[link] autopilot_data_rate_bytes_s``
+    (PX4 slows its streams to its port's MAV_X_RATE: so does the mock), or () for none."""
     from companion.linkemu.profile import load_profile
 
     try:
-        return load_profile(link).link.autopilot_data_rate_bytes_s
+        rate = load_profile(link).link.autopilot_data_rate_bytes_s
     except ValueError:  # a bad profile: the emulator's own start says so, in one line
-        return 0.0
+        return ()
+    return ("--data-rate", f"{rate:g}") if rate > 0 else ()
 
 
 def _link_ports() -> tuple[int, int]:
