@@ -329,12 +329,45 @@ def blended(m: Measurement, b: Blend | None, tau_s: float, t_s: float) -> Measur
 
 
 class Sample(NamedTuple):
-    """A state sample as measured: p (m), v (m/s), R body->NED, and its autopilot time (s)."""
+    """A state sample as measured: p (m), v (m/s), R body->NED, and its autopilot time (s).
+
+    ``r_t_s``: when the attitude was measured, if not at ``t_s`` (None: at ``t_s``), with the
+    body rates measured with it (``omega_frd_rad_s``, or None).  PX4 and the mock send
+    ATTITUDE_QUATERNION and LOCAL_POSITION_NED as two streams, each at its own phase: at the
+    10-15 Hz a radio's downlink plan leaves, tens of ms apart, a tenth of a radian at 3 rad/s.
+    :func:`attitude_at_sample` carries the attitude to ``t_s``."""
 
     p_ned_m: Vec3
     v_ned_m_s: Vec3
     r_body_to_ned: Mat3
     t_s: float
+    omega_frd_rad_s: Vec3 | None = None
+    r_t_s: float | None = None
+
+
+def attitude_at_sample(p: PredictorParams, s: PredictorState, sample: Sample) -> Sample:
+    """``sample`` with its attitude carried from ``r_t_s`` to ``t_s``: from the measured rates
+    (or the model's) on, towards the commands in effect, as the model's rate loop would (``s``:
+    the model at or before ``r_t_s``).  An attitude newer than the position is carried back
+    on the model's rates at ``t_s``.  Unchanged without ``r_t_s``.
+
+    Measured (the demo's radio flight in virtual time, companion/sim/linked.py, the attitude
+    stream 31 ms behind the position's, six link profiles x four seeds): 19 of 24 landed
+    without it, 24 of 24 with it (docs/link-emulator.md)."""
+    ta = sample.r_t_s
+    if ta is None or s.t_s is None:
+        return sample
+    if ta > sample.t_s:  # the attitude came from a later tick than the position
+        om = advance(p, s, sample.t_s).omega_act_rad_s
+        r = _rotate(sample.r_body_to_ned, om, sample.t_s - ta)
+        return sample._replace(r_body_to_ned=r, r_t_s=None)
+    sa = advance(p, s, ta)
+    if ta == sample.t_s or sa.t_s is None or sa.t_s > ta:  # nothing to carry, or no model
+        return sample._replace(r_t_s=None)
+    om = sample.omega_frd_rad_s if sample.omega_frd_rad_s is not None else sa.omega_act_rad_s
+    _, _, r, _, _ = _integrate(p, sa, ta, sample.t_s, sample.p_ned_m, sample.v_ned_m_s,
+                               sample.r_body_to_ned, om, sa.thrust_act_n, ZERO3)
+    return sample._replace(r_body_to_ned=r, r_t_s=None)
 
 
 class BridgeState(NamedTuple):
@@ -361,6 +394,10 @@ def bridged_measurement(p: PredictorParams, b: BridgeState, s: PredictorState, s
     old = b.sample
     new = old is None or sample.t_s != old.t_s
     f_int, blend, old_s = b.force_interval_n, b.blend, None
+    if new:
+        sample = attitude_at_sample(p, s, sample)
+    elif old is not None:
+        sample = old  # the same sample again: its attitude is carried already
     if new and old is not None and s.t_s is not None and sample.t_s > old.t_s:
         f_int = interval_force(p, s, old.p_ned_m, old.v_ned_m_s, old.r_body_to_ned, force_hat_n,
                                sample.t_s)

@@ -56,7 +56,10 @@ class FlyingMixin:
             else ZERO3
         m = Measurement(p, e.v_ned_m_s, r, p_ref, v_ctl, a_ref_ned_m_s2=a_ref)
         if self.pp is not None and self.bridge_hz > 0.0:  # from the newest sample, however old
-            sample = pr.Sample(p, e.v_ned_m_s, r, e.time_boot_ms / 1000.0)
+            # ATTITUDE_QUATERNION is a stream of its own, with its own stamp: the predictor
+            # carries the attitude to the position's (predictor.attitude_at_sample)
+            sample = pr.Sample(p, e.v_ned_m_s, r, e.time_boot_ms / 1000.0,
+                               self._att.omega_frd_rad_s, self._att.time_boot_ms / 1000.0)
             m, self._bridge, self._pst = pr.bridged_measurement(
                 self.pp, self._bridge, self._pst, sample, m, v_ref, t, self._force_hat,
                 self.cfg.predictor.blend_tau_s)
@@ -100,6 +103,10 @@ class FlyingMixin:
             "e_v_m_s": o.e_v_m_s, "thrust_n": o.thrust_n, "thrust_cmd_n": o.thrust_cmd_n,
             "omega_frd_rad_s": o.omega_frd_rad_s, "omega_hat_rad_s": o.omega_hat_rad_s,
             "p_pred_ned_m": m.p_ned_m if self.pp is not None else None,
+            "v_pred_ned_m_s": m.v_ned_m_s if self.pp is not None else None,
+            "r3_pred": (m.r_body_to_ned[2], m.r_body_to_ned[5], m.r_body_to_ned[8])
+            if self.pp is not None else None,
+            "horizon_s": self.pp.horizon_s if self.pp is not None else None,
             "theta_norm": theta_norm(self._ctl.theta), "d_hat_n": o.d_hat_n,
             "varpi_theta_n": o.varpi_theta_n,
             "trigger_value": o.trigger_value, "cause": cause,

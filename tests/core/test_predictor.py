@@ -104,3 +104,55 @@ def test_predicted_measurement_feeds_the_observer_the_measured_state() -> None:
     assert out.force_do_n == pytest.approx((0.0, 0.0, -6.0))
     assert out.p_ref_ned_m == pytest.approx((0.05, 0.0, -2.0))
     assert out.p_ned_m[0] > 0.049  # moved on with its velocity
+
+
+def _rot_x(angle_rad: float) -> tuple[float, ...]:
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    return (1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c)
+
+
+def test_an_older_attitude_is_carried_to_the_position_sample_on_the_rates() -> None:
+    """Issue 13: ATTITUDE_QUATERNION and LOCAL_POSITION_NED are two streams at their own phases
+    (31 ms apart in a virtual-time demo at 14 Hz).  Rolling at 2 rad/s, an attitude 31 ms old
+    is 0.062 rad behind: carried on the rates it reaches the roll of the position's instant."""
+    p = _params(0.05, 0.02)
+    roll_rate = 2.0
+    s = pr.record_command(pr.initial_state(), pr.Command(0.0, (roll_rate, 0.0, 0.0), MASS * 9.81))
+    s = pr.advance(p, s, 1.0)  # the modelled roll rate has long reached 2 rad/s
+    t_att, t_pos = 1.2, 1.231
+    sample = pr.Sample((0.0, 0.0, -2.0), (0.0, 0.0, 0.0), _rot_x(0.3), t_pos,
+                       (roll_rate, 0.0, 0.0), t_att)
+    carried = pr.attitude_at_sample(p, s, sample)
+    assert carried.r_t_s is None
+    assert carried.r_body_to_ned == pytest.approx(_rot_x(0.3 + roll_rate * 0.031), abs=1e-9)
+    assert carried.p_ned_m == sample.p_ned_m and carried.t_s == t_pos
+    # the measured rates start the carry: a vehicle not yet rolling (its command still on its
+    # way) is carried less far than the model's rates alone would carry it
+    slow = pr.attitude_at_sample(p, s, sample._replace(omega_frd_rad_s=(0.0, 0.0, 0.0)))
+    assert 0.3 < math.asin(slow.r_body_to_ned[7]) < 0.3 + roll_rate * 0.031 - 0.01
+    # same stamp, or no stamp: nothing to carry
+    same = sample._replace(r_t_s=t_pos)
+    assert pr.attitude_at_sample(p, s, same).r_body_to_ned == same.r_body_to_ned
+    plain = pr.Sample(sample.p_ned_m, sample.v_ned_m_s, sample.r_body_to_ned, t_pos)
+    assert pr.attitude_at_sample(p, s, plain) == plain
+
+
+def test_bridging_from_a_split_sample_predicts_what_a_whole_one_does() -> None:
+    """bridged_measurement carries the attitude once per sample: every bridge step from the
+    split sample predicts the state a sample measured whole at the position's instant gives."""
+    p = _params(0.05, 0.0)
+    s0 = pr.record_command(pr.initial_state(), pr.Command(0.0, (1.5, 0.0, 0.0), MASS * 9.81))
+    ref = Measurement((0.0, 0.0, -2.0), (0.0, 0.0, 0.0), dynamics.IDENTITY, (0.0, 0.0, -2.0), None)
+    t_att, t_pos = 2.0, 2.03
+    split = pr.Sample((0.0, 0.0, -2.0), (0.0, 0.0, 0.0), _rot_x(0.1), t_pos, (1.5, 0.0, 0.0),
+                      t_att)
+    whole = pr.Sample((0.0, 0.0, -2.0), (0.0, 0.0, 0.0), _rot_x(0.1 + 1.5 * 0.03), t_pos)
+    b_split, s_split = pr.BridgeState(), pr.advance(p, s0, 1.9)
+    b_whole, s_whole = pr.BridgeState(), pr.advance(p, s0, 1.9)
+    for t_now in (2.04, 2.05, 2.06):
+        m_split, b_split, s_split = pr.bridged_measurement(
+            p, b_split, s_split, split, ref, (0.0, 0.0, 0.0), t_now, (0.0, 0.0, 0.0), 0.0)
+        m_whole, b_whole, s_whole = pr.bridged_measurement(
+            p, b_whole, s_whole, whole, ref, (0.0, 0.0, 0.0), t_now, (0.0, 0.0, 0.0), 0.0)
+        assert m_split.r_body_to_ned == pytest.approx(m_whole.r_body_to_ned, abs=1e-9)
+        assert m_split.v_ned_m_s == pytest.approx(m_whole.v_ned_m_s, abs=1e-9)
