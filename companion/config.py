@@ -74,8 +74,13 @@ class PredictorConfig:
     # the phasing out of a new sample's step in the bridged state, s (0: none)
     blend_tau_s: float = _spec(nonneg=True, required=False, default=0.05)
     # "rtt": add the link's round trip (TIMESYNC, companion/link/timesync.py) to the delay the
-    # predictor models and to its horizon, as it is measured; "none": the vehicle's delay only
-    link_delay: str = _spec(choices=("none", "rtt"), required=False, default="none")
+    # predictor models and to its horizon, as it is measured; "uplink": once the TIMESYNC
+    # clock offset has converged, run on the autopilot's time now (each sample's own age is
+    # then measured, not modelled) and add only the uplink's one-way delay (a jittery
+    # downlink then no longer blurs when a command lands); the round trip until then;
+    # "none": the vehicle's delay only
+    link_delay: str = _spec(choices=("none", "rtt", "uplink"), required=False, default="none")
+
 
 
 @dataclass(frozen=True, slots=True)
@@ -220,6 +225,9 @@ class FlightConfig:
     # no target report within this (autopilot time, from the first state sample): not arming,
     # the run ends non-zero (--reference builtin needs no target), s
     target_timeout_s: float = _spec(positive=True, required=False, default=10.0)
+    # [predictor] link_delay = "uplink": arm only once the TIMESYNC clock has converged, or
+    # after this long (autopilot time from the first state sample; then over the round trip), s
+    link_sync_timeout_s: float = _spec(positive=True, required=False, default=15.0)
 
 
 @dataclass(frozen=True, slots=True)

@@ -95,7 +95,8 @@ class FlightLoop:
                  say: Callable[[str], None] = lambda text: None,
                  hard_timeout_s: float | None = None,
                  signing_clock: Callable[[], int] | None = None,
-                 on_tick: Callable[[FlightLoop], None] | None = None) -> None:
+                 on_tick: Callable[[FlightLoop], None] | None = None,
+                 clock: Callable[[], float] | None = None) -> None:
         self.link = link
         self.session = session
         self.core = core
@@ -108,6 +109,9 @@ class FlightLoop:
         self.hard_timeout_s = hard_timeout_s
         self.signing_clock = signing_clock
         self.on_tick = on_tick
+        # the companion's monotonic clock, s: the event loop's, or a simulation's virtual one
+        # (companion/sim/linked.py drives :meth:`process` itself)
+        self.clock = clock if clock is not None else (lambda: asyncio.get_running_loop().time())
         self.stats = RunStats()
         self.seq = 0  # index of the next input fed to the core (the sidecar's seq)
         self.stop_sent = False
@@ -127,10 +131,9 @@ class FlightLoop:
     async def run(self) -> RunStats:
         """Fly until the core finishes; raise NoAutopilotError on no autopilot."""
         loop = asyncio.get_running_loop()
-        self.t0_s = loop.time()
         pumps = [asyncio.create_task(_pump(self.reference_link, self._ref_pending))] \
             if self.reference_link is not None else []
-        self.recorder.record_event("flight_start", **start_record(self.core.cfg, self.core.opt))
+        self.begin()
         # Everything alive now (modules, dialect tables, PROJ) lives for the whole flight: move it
         # out of the collector's sight, so a full collection in flight scans only what the flight
         # made (a full collection of it all took 12-46 ms here: 0.06-0.23 s of a 5x-speed mock).
@@ -150,15 +153,24 @@ class FlightLoop:
         finally:
             for task in pumps:
                 task.cancel()
-            self._flush()
             gc.unfreeze()
-            self.stats.wall_s = loop.time() - self.t0_s
-            self.recorder.record_event("link_summary", **self.session.timesync.summary())
+            self.end()
         return self.stats
+
+    def begin(self) -> None:
+        """The flight's start: its time base and the sidecar's first record."""
+        self.t0_s = self.clock()
+        self.recorder.record_event("flight_start", **start_record(self.core.cfg, self.core.opt))
+
+    def end(self) -> None:
+        """The flight's end: what is queued goes out, the link's summary is recorded."""
+        self._flush()
+        self.stats.wall_s = self.clock() - self.t0_s
+        self.recorder.record_event("link_summary", **self.session.timesync.summary())
 
     async def _receive(self, loop: asyncio.AbstractEventLoop) -> None:
         """One wake-up: a datagram (or a backlog, or a tick), its events fed, datagrams out."""
-        link, session, stats = self.link, self.session, self.stats
+        link, session = self.link, self.session
         if self.signing_clock is not None:
             session.codec.advance_signing_clock(self.signing_clock())
         data = link.recv_nowait()
@@ -172,23 +184,36 @@ class FlightLoop:
                 data = None
             except ConnectionError as exc:  # a stream ended (device gone, server closed)
                 raise NoAutopilotError(f"link {link.url} closed ({exc})") from None
-        t_rx = time.perf_counter()  # the datagram leaves the endpoint's queue
-        now = loop.time()
         batch = [data] if data is not None else []
         if data is not None and not is_ref:  # a backlog (after a stall): decode it all,
             while len(batch) < MAX_BATCH and (more := link.recv_nowait()) is not None:
                 batch.append(more)  # then control on its newest state only
-        for dgram in batch:
+        self.process([d.data for d in batch], is_ref, [d.addr for d in batch])
+
+    def process(self, batch: list[bytes], is_ref: bool = False,
+                addrs: list[Any] | None = None) -> None:
+        """One wake-up's work on the datagrams read (none: a tick): decode, feed, send."""
+        link, session, stats = self.link, self.session, self.stats
+        t_rx = time.perf_counter()  # the datagram leaves the endpoint's queue
+        now = self.clock()
+        data = batch[0] if batch else None
+        for i, dgram in enumerate(batch):
             if not is_ref:
-                stats.bytes_received += len(dgram.data)
-            result = session.receive_datagram(dgram.data, now)
+                stats.bytes_received += len(dgram)
+            result = session.receive_datagram(dgram, now)
             stats.frames_received += len(result.frames)
             for frame in result.frames:
                 self.recorder.record_frame(frame.frame, "rx")
-            if result.from_autopilot and not is_ref:
-                link.set_peer(dgram.addr)
+            if result.from_autopilot and not is_ref and addrs is not None:
+                link.set_peer(addrs[i])
         session.tick(now)
         events = session.events()
+        if self._synced_clock() and self.core.bridge_hz > 0.0 and \
+                any(isinstance(e, ev.LocalPosition) for e in events):
+            # the autopilot's time now, not the last tick's, for this batch's samples
+            t_ap = self.ap_clock.now(self.clock(), self.session.timesync.local_to_remote)
+            if t_ap is not None:
+                self._feed(ClockTick(t_ap, step=False), None)
         stale = _stale_samples(events)
         stats.state_samples_skipped += len(stale)
         for i, event in enumerate(events):
@@ -204,15 +229,25 @@ class FlightLoop:
                 if event.kind == "heartbeat_gap":
                     stats.heartbeat_gaps += event.count
                 self.recorder.record_event("link_warning", warning=event.kind, count=event.count)
-        bridge_hz = self.core.bridge_hz
-        if bridge_hz > 0.0 and (t_ap := self.ap_clock.now(loop.time())) is not None and \
-                (self.last_tick_s is None or t_ap - self.last_tick_s >= 1.0 / bridge_hz):
-            self.last_tick_s = t_ap  # between state samples: a step on the predictor's bridge
-            self._feed(ClockTick(t_ap), None)
+        self._tick(self.clock())
         if self.stop.is_set() and not self.stop_sent:
             self.stop_sent = True
             self._feed(StopRequest("interrupted"), None)
         self._flush()
+
+    def _synced_clock(self) -> bool:
+        """Run on the TIMESYNC clock ([predictor] link_delay = "uplink", once converged)."""
+        return self.core.cfg.predictor.link_delay == "uplink" and self.session.timesync.converged
+
+    def _tick(self, wall_s: float) -> None:
+        """Between state samples: a step on the predictor's bridge ([predictor] bridge_hz),
+        at the autopilot's time now (TIMESYNC's once converged, else the samples')."""
+        bridge_hz = self.core.bridge_hz
+        to_remote = self.session.timesync.local_to_remote if self._synced_clock() else None
+        if bridge_hz > 0.0 and (t_ap := self.ap_clock.now(wall_s, to_remote)) is not None and \
+                (self.last_tick_s is None or t_ap - self.last_tick_s >= 1.0 / bridge_hz):
+            self.last_tick_s = t_ap
+            self._feed(ClockTick(t_ap), None)
 
     def _check_timeouts(self, elapsed_s: float) -> bool:
         """Raise on no autopilot / no state stream; True when the wall-clock limit is reached."""
@@ -245,7 +280,7 @@ class FlightLoop:
     def _execute(self, action: Any, t_rx: float | None,
                  records: list[tuple[str, dict[str, Any]]]) -> None:
         session = self.session
-        now = asyncio.get_running_loop().time()
+        now = self.clock()
         if isinstance(action, SetpointAction):
             if not session.send_attitude_target(action.omega_frd_rad_s, action.thrust_norm,
                                                 action.cause, now):

@@ -36,3 +36,18 @@ def test_bridge_is_bounded_and_downlink_delay_is_added() -> None:
     c.observe(2.0, 1.0)
     assert c.now(1.0) == 2.03
     assert c.now(100.0) == 2.0 + 0.03 + 0.5  # a vanished link: no run-away extrapolation
+
+
+def test_on_the_timesync_clock_now_is_the_mapped_wall_time_within_the_bridge() -> None:
+    """Issue 13: a sample's own downlink delay jitters over a radio; mapped through the TIMESYNC
+    offset, "now" is the autopilot's time itself, not the newest stamp plus the time since."""
+    c = AutopilotClock(max_bridge_s=0.5)
+    offset = 100.0  # autopilot time = wall + 100 s
+    to_remote = lambda wall: wall + offset  # noqa: E731 - the map under test
+    assert c.now(1.0, to_remote) is None  # nothing heard yet
+    c.observe(100.95, 1.0)  # stamped 100.95, arrived at wall 1.0: 50 ms on its way
+    assert c.now(1.0, to_remote) == 101.0  # not 100.95: its 50 ms of age are known
+    assert c.now(1.2, to_remote) == 101.2
+    assert c.now(10.0, to_remote) == 101.5  # the bridge's bound: 0.5 s past the arrival
+    c.observe(101.9, 1.05)  # a map that lags behind a sample's stamp never dates it back
+    assert c.now(1.05, to_remote) == 101.9

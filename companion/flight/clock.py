@@ -13,6 +13,7 @@ The driver passes the wall times in; nothing here reads a clock.
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 
@@ -48,9 +49,21 @@ class AutopilotClock:
         """Autopilot seconds per wall second (1 in real time, N in an N x lockstep)."""
         return self._rate
 
-    def now(self, wall_s: float) -> float | None:
-        """The autopilot's time at ``wall_s``, s, or None before the first sample."""
+    def now(self, wall_s: float,
+            to_remote: Callable[[float], float] | None = None) -> float | None:
+        """The autopilot's time at ``wall_s``, s, or None before the first sample.
+
+        ``to_remote``: a wall -> autopilot time map that knows the link's one-way delay (the
+        TIMESYNC offset, companion/link/timesync.py).  Without it "now" is the newest sample's
+        stamp plus the time since it arrived, i.e. behind by that sample's own downlink delay,
+        which jitters over a radio; with it, every sample's age is measured.  Either way it
+        never runs more than ``max_bridge_s`` past the newest sample's arrival, and never
+        before that sample's stamp.
+        """
         if self._newest is None:
             return None
         w, b = self._newest
+        if to_remote is not None:
+            t = min(to_remote(wall_s), to_remote(w + self.max_bridge_s))
+            return t if t >= b else b
         return b + self.downlink_delay_s + min(max(wall_s - w, 0.0), self.max_bridge_s) * self._rate

@@ -138,6 +138,8 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin, GatesMixin):
         self.finished: FinishedAction | None = None
         self.interrupted = False  # a StopRequest (Ctrl-C / SIGTERM) came before the end
         self._target_wait_s: float | None = None  # autopilot time the wait for the target began
+        self._link_synced = False  # a LinkTiming with the uplink's delay came (TIMESYNC converged)
+        self._link_sync_noted = self._link_sync_gave_up = False
         self.autopilot_uid: int | None = None  # AUTOPILOT_VERSION.uid, when asked (mock_only)
         self._version_asked = False
         self._version_asked_s: float | None = None  # autopilot time of the last ask, s
@@ -224,7 +226,7 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin, GatesMixin):
         if self._now_s is None or e.t_s > self._now_s:
             self._now_s = e.t_s
         flying = self.phase == "flying" or (self._land_not_taken() and self._airborne_control())
-        if self.bridge_hz <= 0.0 or not flying or self._pos is None \
+        if self.bridge_hz <= 0.0 or not flying or self._pos is None or not e.step \
                 or self._t_ctl_s is None or e.t_s - self._t_ctl_s < 1.0 / self.bridge_hz - 1e-9:
             return
         target = self.ref.at(e.t_s) if (self.ref.has_reports or self.opt.reference == "builtin") \
@@ -326,12 +328,19 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin, GatesMixin):
 
     def _on_link_timing(self, e: ev.LinkTiming, out: list[Action]) -> None:
         self.delivery.rtt_s = min(max(e.rtt_autopilot_s, 0.0), 1.0)  # a wild RTT waits <= 1 s
-        if self._pp_base is not None and self.cfg.predictor.link_delay == "rtt":
+        mode = self.cfg.predictor.link_delay
+        if self._pp_base is not None and mode in ("rtt", "uplink"):
             # a sample is stamped when sent and its command acts after the uplink and the
-            # vehicle's own delay: on the samples' clock that is t + RTT + D (issue 13 item 3)
-            rtt = min(max(e.rtt_autopilot_s, 0.0), MAX_LINK_DELAY_S)
-            self.pp = dataclasses.replace(self._pp_base, delay_s=self._pp_base.delay_s + rtt,
-                                          horizon_s=self._pp_base.horizon_s + rtt)
+            # vehicle's own delay: on the samples' clock that is t + RTT + D (issue 13 item 3);
+            # on the autopilot's clock now (the driver's ClockTick once TIMESYNC converged,
+            # "uplink") it is t + uplink + D
+            link = e.rtt_autopilot_s
+            if mode == "uplink" and e.uplink_median_s is not None:
+                link = e.uplink_median_s * e.clock_rate
+                self._link_synced = True
+            link = min(max(link, 0.0), MAX_LINK_DELAY_S)
+            self.pp = dataclasses.replace(self._pp_base, delay_s=self._pp_base.delay_s + link,
+                                          horizon_s=self._pp_base.horizon_s + link)
 
     def _on_stop(self, e: StopRequest, out: list[Action]) -> None:
         if self.phase != "landing":  # a stop while landing after the mission changes nothing

@@ -13,7 +13,7 @@
 
 from __future__ import annotations
 
-from companion.flight.inputs import Action, CommandAction
+from companion.flight.inputs import Action, CommandAction, NoteAction
 from companion.link import events as ev
 
 MOCK_UID = int.from_bytes(b"MOCK", "big")  # AUTOPILOT_VERSION.uid of sitl_mock
@@ -55,11 +55,33 @@ class GatesMixin:
         if self.opt.mock_only and self._not_the_mock(t, out):
             return
         if self.opt.reference == "builtin" or self.ref.has_reports:
+            if self._waiting_for_link_clock(t, out):
+                return
             self._entry_start_s = t
             self._go("entry", out, f"streaming entry setpoints for {self.cfg.flight.entry_stream_s} s")
         elif t - (self._target_wait_s or t) >= self.cfg.flight.target_timeout_s - 1e-9:
             self._finish(False, f"no target reports ({self._report_kind()}) within "
                          f"{self.cfg.flight.target_timeout_s:g} s: not arming", out)
+
+    def _waiting_for_link_clock(self, t: float, out: list[Action]) -> bool:
+        """With [predictor] link_delay = "uplink" the flight runs on the TIMESYNC clock: wait
+        for it to converge (the predictor's horizon is the uplink's delay from then on), at
+        most ``flight.link_sync_timeout_s``; then fly over the round trip, and say so."""
+        if self.cfg.predictor.link_delay != "uplink" or self._link_synced:
+            return False
+        waited = t - (self._target_wait_s or t)
+        timeout = self.cfg.flight.link_sync_timeout_s
+        if waited >= timeout - 1e-9:
+            if not self._link_sync_gave_up:
+                self._link_sync_gave_up = True
+                out.append(NoteAction("warning", f"TIMESYNC did not converge within {timeout:g} s: "
+                                      "predicting over the round trip instead"))
+            return False
+        if not self._link_sync_noted:
+            self._link_sync_noted = True
+            out.append(NoteAction("phase", f"waiting up to {timeout:g} s for the link's clock "
+                                  "(TIMESYNC) before arming"))
+        return True
 
     def _incomplete(self) -> str | None:
         """Why a flight that landed is no success (None: it is one).  A subclass with another

@@ -33,9 +33,13 @@ class ClockTick:
     """The driver's estimate of the autopilot's time now, s: the newest state sample's
     time_boot_ms plus the time since it arrived (at the autopilot clock's rate).  Between
     samples it lets the core step the controller on the predictor's bridge ([predictor]
-    bridge_hz); recorded like every input, so a re-run sees the same instants."""
+    bridge_hz); recorded like every input, so a re-run sees the same instants.
+
+    ``step`` False: only the time, no control step (the driver tells the time before the
+    state samples of a datagram, so their step acts for now, not for the last tick)."""
 
     t_s: float
+    step: bool = True
 
 
 @dataclass(frozen=True, slots=True)
@@ -78,12 +82,17 @@ def encode_input(obj: Any) -> dict[str, Any]:
 
 
 def decode_input(record: Mapping[str, Any]) -> Any:
-    """Inverse of :func:`encode_input` (raises KeyError/TypeError on a malformed record)."""
+    """Inverse of :func:`encode_input` (raises KeyError/TypeError on a malformed record).
+
+    A field with a default may be missing (a log written before the field existed)."""
     cls = INPUT_TYPES[record["type"]]
     data = record["data"]
     obj: Any = object.__new__(cls)
     for f in dataclasses.fields(cls):
-        value = data[f.name]
+        if f.name not in data and f.default is not dataclasses.MISSING:
+            value = f.default
+        else:
+            value = data[f.name]
         object.__setattr__(obj, f.name, tuple(value) if isinstance(value, list) else value)
     return obj
 

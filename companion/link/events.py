@@ -290,6 +290,7 @@ class LinkTiming:
     clock_rate: float  # autopilot s per local s
     delay_median_s: float | None  # one-way age of telemetry, recent median, s
     used: str  # what the sample did: filter, high_rtt, deviation, reset
+    uplink_median_s: float | None = None  # one-way delay of the requests, recent median, s
 
 
 @dataclass(frozen=True, slots=True)

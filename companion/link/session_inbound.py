@@ -88,7 +88,7 @@ class InboundMixin:
         rtt_med = ts.rtt_recent_s if ts.rtt_recent_s is not None else sample.rtt_s
         self._events.append(ev.LinkTiming(
             sample.rtt_s, rtt_med, rtt_med * ts.clock_rate, ts.offset_s, ts.clock_rate,
-            ts.delay_recent_s, sample.used))
+            ts.delay_recent_s, sample.used, ts.uplink_recent_s))
 
     def _on_attitude_target(self, msg: Any, now_s: float) -> None:
         self._accept("attitude_target", None, lambda: ev.AttitudeTargetEcho(

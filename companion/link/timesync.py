@@ -125,6 +125,7 @@ class TimesyncEstimator:
         self._skew = 0.0
         self._t_ref_s = 0.0
         self._dev_run = 0
+        self._recent_uplink = deque(maxlen=self.p.window)
 
     # ------------------------------------------------------------------ exchanges
     def request(self, now_s: float) -> int:
@@ -151,7 +152,10 @@ class TimesyncEstimator:
         self._recent_rtt.append(rtt)
         if len(self.rtts_s) < MAX_KEPT:
             self.rtts_s.append(rtt)
-        return TimesyncSample(rtt, sample, self._filter(sample, rtt, mid))
+        used = self._filter(sample, rtt, mid)
+        if self.converged:  # the request's own trip: tc1 against its send time (mapped on read)
+            self._recent_uplink.append((tc1_ns * NS, t_tx, rtt))
+        return TimesyncSample(rtt, sample, used)
 
     def _filter(self, sample: float, rtt: float, mid: float) -> str:
         p = self.p
@@ -236,6 +240,21 @@ class TimesyncEstimator:
     def rtt_recent_s(self) -> float | None:
         """Median RTT of the recent exchanges, s."""
         return quantile(self._recent_rtt, 0.5) if self._recent_rtt else None
+
+    @property
+    def uplink_recent_s(self) -> float | None:
+        """Median one-way delay of the recent requests (local -> autopilot), s; None until
+        the offset has converged.  Each is ``tc1`` (the autopilot's time as it answered)
+        minus the request's send time mapped to the autopilot's clock, so it inherits the
+        offset's error (half the up/down asymmetry of the gated exchanges)."""
+        if not self._recent_uplink:
+            return None
+        # mapped with the offset line as it is now, so that the split of the round trip into
+        # up and down stays the one the clock (local_to_remote) makes: a sample's age and this
+        # delay then always add up to its round trip, however the line moved since
+        ups = [min(max((tc1 - self.local_to_remote(t_tx)) / self.clock_rate, 0.0), rtt)
+               for tc1, t_tx, rtt in self._recent_uplink]
+        return quantile(ups, 0.5)
 
     @property
     def delay_recent_s(self) -> float | None:

@@ -149,3 +149,25 @@ def test_helpers() -> None:
     assert percentiles_ms([0.001, 0.002, 0.003]) == {"median": 2.0, "p95": 3.0, "n": 3}
     with pytest.raises(ValueError):
         TimesyncParams(gate_quantile=0.0)
+
+
+def test_uplink_delay_and_telemetry_age_add_up_to_the_round_trip_on_an_asymmetric_link() -> None:
+    """Issue 13: the one-way split TIMESYNC makes is off by half the asymmetry, but the uplink's
+    delay and a sample's age are mapped with the same offset line, so they always add up to the
+    true round trip: what a command decided on a sample needs to land (flight/clock.py)."""
+    est = TimesyncEstimator(TimesyncParams(period_s=0.25))
+    up, down, offset = 0.02, 0.06, 50.0
+    assert est.uplink_recent_s is None
+    for k in range(40):
+        t = 10.0 + 0.25 * k
+        ts1 = est.request(t)
+        est.on_reply(round((t + up + offset) * 1e9), ts1, t + up + down)
+        if k == 2:
+            assert est.uplink_recent_s is None  # not before the offset has converged
+    assert est.converged
+    sent = 20.0  # a state sample stamped on the autopilot at local 20.0, received 60 ms later
+    age = est.on_telemetry(round((sent + offset) * 1000.0), sent + down)
+    assert age is not None and est.uplink_recent_s is not None
+    assert est.uplink_recent_s == pytest.approx(0.04, abs=1e-3)  # (up + down) / 2: the split
+    assert age + est.uplink_recent_s == pytest.approx(up + down, abs=2e-3)
+
