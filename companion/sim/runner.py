@@ -62,6 +62,8 @@ def run(
     uplink_delay_s: float = 0.0,
     state_rate_hz: float = 0.0,
     uplink_jitter_s: float = 0.0,
+    downlink_delay_s: float = 0.0,
+    downlink_jitter_s: float = 0.0,
 ) -> SimResult:
     """Simulate ``cfg`` in lockstep; one ``seed`` gives one run, bit for bit.
 
@@ -78,6 +80,10 @@ def run(
     ``uplink_jitter_s`` > 0: each *transmitted* command waits ``uplink_delay_s`` plus a uniform
     draw in [0, jitter] (seeded by ``seed``), delivered in order, as a serial radio's TDM wait
     (configs/links/sik57600.toml); the vehicle flies the newest delivered command.
+    ``downlink_delay_s`` / ``downlink_jitter_s`` (with ``state_rate_hz`` and a predictor): each
+    state sample reaches the controller that much (+ U(0, jitter), in order) after it was
+    taken, stamped with its own time, as over a radio once the clock offset is known; the
+    bridge predicts from it over its age.
     """
     sim = cfg.simulation
     dt = sim.dt_s
@@ -113,6 +119,8 @@ def run(
     pending: list[tuple[float, tuple[float, float, float]]] = []
     rng_link = np.random.default_rng(np.random.SeedSequence([seed, 13]))
     in_flight: list[tuple[float, float, tuple[float, float, float]]] = []  # (arrival, T, Omega)
+    rng_down = np.random.default_rng(np.random.SeedSequence([seed, 17]))
+    samples_due: list[tuple[float, pr.Sample]] = []  # state samples on the downlink
     delivered: tuple[float, tuple[float, float, float]] | None = None
     state_every = 1 if state_rate_hz <= 0.0 else max(1, int(round(1.0 / (state_rate_hz * dt))))
     sample = pr.Sample(x0.p_ned_m, x0.v_ned_m_s, x0.r_body_to_ned, 0.0)  # the newest one
@@ -143,7 +151,14 @@ def run(
             if use_kf_velocity:
                 v_ref = v_cond
         if k % state_every == 0:
-            sample = pr.Sample(x.p_ned_m, x.v_ned_m_s, x.r_body_to_ned, t)
+            taken = pr.Sample(x.p_ned_m, x.v_ned_m_s, x.r_body_to_ned, t)
+            if downlink_delay_s > 0.0 or downlink_jitter_s > 0.0:
+                due = t + downlink_delay_s + float(rng_down.uniform(0.0, downlink_jitter_s))
+                samples_due.append((max(due, samples_due[-1][0]) if samples_due else due, taken))
+            else:
+                sample = taken
+        while samples_due and samples_due[0][0] <= t + 1e-12:
+            sample = samples_due.pop(0)[1]
         meas = Measurement(sample.p_ned_m, sample.v_ned_m_s, sample.r_body_to_ned, p_ref, v_ref,
                            a_ref_ned_m_s2=cond.a_s if kp is not None else (0.0, 0.0, 0.0))
         if pp is not None:

@@ -67,12 +67,36 @@ def _jittered_flight(seed: int, jitter_s: float, **gains: object) -> dict:
 
 @pytest.mark.slow
 def test_a_150_ms_wide_uplink_jitter_is_flown_without_the_lead_and_a_slower_observer() -> None:
-    """Issue 13: the uplink's variable wait.  Measured (15 s, seeds 0-2, 30 ms + U(0, 150) ms):
-    the radio config as shipped (its 20 ms lead, K_eta 10) 0.59, 0.18, 0.47 m at 32-60
+    """Issue 13: the uplink's variable wait.  Measured (15 s, seeds 0-2, 30 ms + U(0, 150) ms,
+    the radio config's loop with 0.5 x K_1): with a 20 ms lead and K_eta 10, 0.59, 0.18, 0.47 m at 32-60
     setpoints/s; without the lead 0.16, 0.10, 0.14 m; without the lead and with K_eta 5 0.107,
     0.074, 0.072 m at 12-13 setpoints/s.  Same seed, same flight."""
-    runs = [_jittered_flight(s, 0.15, k_eta_kg_s=(5.0, 5.0, 5.0)) for s in (0, 1, 2)]
+    gains = {"k_eta_kg_s": (5.0, 5.0, 5.0), "k1_1_s": (4.0, 4.5, 4.5)}  # 0.5 x K_1, as measured
+    runs = [_jittered_flight(s, 0.15, **gains) for s in (0, 1, 2)]
     assert all(r["rmse_ep_m"] is not None and r["rmse_ep_m"] < 0.15 for r in runs), runs
-    again = _jittered_flight(1, 0.15, k_eta_kg_s=(5.0, 5.0, 5.0))
+    again = _jittered_flight(1, 0.15, **gains)
     assert (again["rmse_ep_m"], again["setpoints_per_s"]) == (runs[1]["rmse_ep_m"],
                                                               runs[1]["setpoints_per_s"])
+
+
+def _late_samples_flight(seed: int, delay_s: float, jitter_s: float) -> dict:
+    cfg = load_config("configs/mock_case2_radio.toml")
+    cfg = replace_section(cfg, "simulation", dt_s=0.01)
+    cfg = replace_section(cfg, "vehicle", rate_delay_s=0.02)
+    cfg = replace_section(cfg, "predictor", link_delay="none")
+    res = run(cfg, ReportSettings(20.0, 0.005), seed=seed, uplink_delay_s=0.02, duration_s=12.0,
+              state_rate_hz=14.0, downlink_delay_s=delay_s, downlink_jitter_s=jitter_s)
+    return summarize(res, 5.0)
+
+
+@pytest.mark.slow
+def test_state_samples_that_arrive_late_are_bridged_from_their_own_time() -> None:
+    """Issue 13: over a radio each state sample arrives 10-90 ms after it was taken; stamped,
+    the bridge predicts from it over its age.  Measured (12 s, seed 0): 0.051 m on time, 0.061 m
+    100 ms late, 0.063 m 10 ms + U(0, 80) ms late."""
+    on_time = _late_samples_flight(0, 0.0, 0.0)
+    late = _late_samples_flight(0, 0.1, 0.0)
+    jittered = _late_samples_flight(0, 0.01, 0.08)
+    for r in (on_time, late, jittered):
+        assert r["rmse_ep_m"] is not None and r["rmse_ep_m"] < 0.08, (on_time, late, jittered)
+    assert late["rmse_ep_m"] != on_time["rmse_ep_m"] != jittered["rmse_ep_m"]  # they did arrive late
