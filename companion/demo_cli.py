@@ -56,6 +56,11 @@ def add_demo(sub: Any) -> None:
     p.add_argument("--link", metavar="NAME", default=None,
                    help="fly through `companion link-emulator` with this profile "
                         "(configs/links/NAME.toml: wifi, sik57600, sik57600_lossy, lte, delay100)")
+    p.add_argument("--virtual", action="store_true",
+                   help="with --link: mock, radio and companion in one process on a virtual "
+                        "clock (companion/sim/linked.py): the same bytes and code, no sockets, "
+                        "reproducible from --seed and faster than real time (--speed and "
+                        "--transport do not apply)")
 
 
 def _link_capacity_from(profile: Any, cfg: Config, target_bytes_s: float) -> Config:
@@ -107,12 +112,25 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
         args.mock_config = resolve_config(args.mock_config).resolve()  # a path or shipped name
         load_mock_config(args.mock_config)  # its ConfigError is a ValueError: rc 2, one line
+    if args.virtual and args.link is None:
+        raise ConfigError("--virtual flies through an emulated radio: give it --link NAME")
     cfg, args.target_message = demo_flight_for_link(args.link, cfg, args.target_message)
     try:
-        summary, ok = run_demo(args.duration, args.speed, args.log, not args.quiet, args.seed,
-                               cfg=cfg, mock_config=args.mock_config, link=args.link,
-                               target_message=args.target_message,
-                               transport=args.transport)
+        if args.virtual:
+            import time
+
+            from companion.sim.linked import fly_linked
+
+            stem = "demo-virtual-" + time.strftime("%Y%m%d-%H%M%S", time.gmtime())
+            summary, ok = fly_linked(args.link, cfg=cfg, duration_s=args.duration,
+                                     seed=args.seed, log_dir=args.log, stem=stem,
+                                     mock_config=args.mock_config,
+                                     target_message=args.target_message)
+        else:
+            summary, ok = run_demo(args.duration, args.speed, args.log, not args.quiet,
+                                   args.seed, cfg=cfg, mock_config=args.mock_config,
+                                   link=args.link, target_message=args.target_message,
+                                   transport=args.transport)
     except RunError as exc:
         print(f"companion demo: error: {exc}", file=sys.stderr)
         return 1

@@ -89,7 +89,15 @@ def _resolve(addr: Address) -> Address:
 def emulator_report(relay: Relay, profile: LinkProfile, seed: int,
                     duration_s: float) -> dict[str, Any]:
     """What the emulator carried, queued and dropped, per direction (JSON-ready)."""
-    channel: RadioChannel = relay.channel
+    rep = channel_report(relay.channel, profile, seed, duration_s)
+    rep["no_peer"] = relay.no_peer
+    rep["send_errors"] = relay.send_errors
+    return rep
+
+
+def channel_report(channel: RadioChannel, profile: LinkProfile, seed: int,
+                   duration_s: float) -> dict[str, Any]:
+    """:func:`emulator_report` of the channel alone (also companion/sim/linked.py's)."""
     rep: dict[str, Any] = {"profile": profile.name, "source": profile.source, "seed": seed,
                            "duration_s": round(duration_s, 3),
                            "capacity_bytes_s": profile.link.capacity_bytes_s,
@@ -104,8 +112,6 @@ def emulator_report(relay: Relay, profile: LinkProfile, seed: int,
                               / duration_s, 4) if duration_s > 0 else None)
     rep["pending"] = channel.core.pending()
     rep["radio_status_sent"] = channel.radio_status_sent
-    rep["no_peer"] = relay.no_peer
-    rep["send_errors"] = relay.send_errors
     return rep
 
 
