@@ -24,7 +24,7 @@ def test_a_sik_radio_gets_the_radio_config_and_the_small_target_message() -> Non
     assert cfg is not None and Path(cfg.source).name == "mock_case2_radio.toml"
     assert cfg.link.capacity_bytes_s == 5760.0 < NARROW_LINK_BYTES_S
     assert cfg.link.other_downlink_bytes_s == 20 * 40.0  # 20 Hz x 40 B on the same radio
-    assert cfg.predictor.link_delay == "rtt" and cfg.predictor.bridge_hz > 0
+    assert cfg.predictor.link_delay == "uplink" and cfg.predictor.bridge_hz > 0
 
 
 def test_a_wide_link_keeps_follow_target_and_an_explicit_choice_wins() -> None:
