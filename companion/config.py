@@ -447,6 +447,9 @@ def _check_cross(cfg: Config) -> None:
                "bridge_hz)"))
     if cfg.predictor.bridge_hz > 0.0 and cfg.predictor.kind == "none":
         raise ConfigError(f"{src}: 'predictor.bridge_hz' needs 'predictor.kind' = \"smith\"")
+    if cfg.predictor.link_delay == "uplink" and not bridged:  # "now" comes from the ticks
+        raise ConfigError(f"{src}: 'predictor.link_delay' = \"uplink\" runs on the TIMESYNC "
+                          "clock between samples: it needs 'predictor.bridge_hz' > 0")
     if not 0 < cfg.flight.target_sysid < 256:
         raise ConfigError(f"{src}: 'flight.target_sysid' must be a MAVLink system id 1..255")
     if cfg.link.max_share > 1.0 or not 0 <= cfg.link.resend_attempts <= 10:

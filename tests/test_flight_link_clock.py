@@ -78,3 +78,16 @@ def test_a_recorded_input_without_a_newer_field_decodes_with_its_default() -> No
     del timing["data"]["uplink_median_s"]
     assert decode_input(timing).uplink_median_s is None
     assert decode_input(encode_input(ClockTick(2.0, step=False))) == ClockTick(2.0, False)
+
+
+
+def test_the_uplink_mode_needs_the_bridge(tmp_path: Path) -> None:
+    import pytest
+
+    from companion.config import ConfigError
+
+    f = tmp_path / "no_bridge.toml"
+    f.write_text(f'extends = "{ROOT / "configs" / "mock_case2_radio.toml"}"\n'
+                 "[predictor]\nbridge_hz = 0.0\n", encoding="utf-8")
+    with pytest.raises(ConfigError, match="needs 'predictor.bridge_hz' > 0"):
+        load_config(f)

@@ -125,7 +125,8 @@ class TimesyncEstimator:
         self._skew = 0.0
         self._t_ref_s = 0.0
         self._dev_run = 0
-        self._recent_uplink = deque(maxlen=self.p.window)
+        # (tc1 s, request sent s, RTT s) of the exchanges since the offset converged
+        self._recent_uplink: deque[tuple[float, float, float]] = deque(maxlen=self.p.window)
 
     # ------------------------------------------------------------------ exchanges
     def request(self, now_s: float) -> int:
