@@ -18,6 +18,7 @@ from companion.config_files import resolve_config
 from companion.flight_table import print_flight as _print_flight
 
 RADIO_FLIGHT_CONFIG = "mock_case2_radio"  # demo --link without --config: Case 2 for a radio link
+SIK_FLIGHT_CONFIG = "mock_case2_sik"  # ... through a narrow (SiK-class) radio: slower, smoother
 # demo --target-message auto: below this capacity (a SiK radio: 5760 B/s) the target reports
 # in 40 B LOCAL_POSITION_NED, not 105 B FOLLOW_TARGET (at 20 Hz: 800 instead of 2100 B/s)
 NARROW_LINK_BYTES_S = 20000
@@ -38,8 +39,9 @@ def add_demo(sub: Any) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.add_argument("--config", type=Path, default=None,
                    help="companion config (default configs/mock_case2.toml; with --link: "
-                        "configs/mock_case2_radio.toml, the predictor over the link's round "
-                        "trip and a downlink plan within the radio's capacity)")
+                        "configs/mock_case2_radio.toml, the predictor on the TIMESYNC clock and "
+                        "a downlink plan within the radio's capacity; through a SiK-class "
+                        "radio configs/mock_case2_sik.toml)")
     p.add_argument("--transport", choices=("udp", "serial", "tcp"), default="udp",
                    help="the mock's onboard link: udp (as PX4 SITL, default), serial (a "
                         "pseudo-terminal pair, as a TELEM2 cable) or tcp")
@@ -79,8 +81,9 @@ def demo_flight_for_link(link: str | None, cfg: Config | None,
                          target_message: str) -> tuple[Config | None, str]:
     """(flight config, target message) of ``companion demo [--link NAME]`` (issue 13).
 
-    Through a link without ``--config``: configs/mock_case2_radio.toml (the predictor over the
-    measured round trip, a downlink plan within the radio's capacity, taken from the profile);
+    Through a link without ``--config``: configs/mock_case2_radio.toml (the predictor on the
+    TIMESYNC clock, a downlink plan within the radio's capacity, taken from the profile), or
+    through one narrower than ``NARROW_LINK_BYTES_S`` (a SiK radio) configs/mock_case2_sik.toml;
     ``auto`` target reports: LOCAL_POSITION_NED (40 B) on a link narrower than
     ``NARROW_LINK_BYTES_S``, else FOLLOW_TARGET (105 B).  A bad profile: ConfigError, one line.
     """
@@ -91,10 +94,10 @@ def demo_flight_for_link(link: str | None, cfg: Config | None,
     from companion.linkemu.profile import load_profile
 
     profile = load_profile(link)
+    narrow = 0 < profile.link.capacity_bytes_s < NARROW_LINK_BYTES_S
     if cfg is None:
-        cfg = load_config(resolve_config(RADIO_FLIGHT_CONFIG))
+        cfg = load_config(resolve_config(SIK_FLIGHT_CONFIG if narrow else RADIO_FLIGHT_CONFIG))
     if target_message == "auto":
-        narrow = 0 < profile.link.capacity_bytes_s < NARROW_LINK_BYTES_S
         target_message = "local_position_ned" if narrow else "follow_target"
     return _link_capacity_from(profile, cfg, TARGET_FRAME_B[target_message] * TARGET_RATE_HZ), \
         target_message

@@ -18,17 +18,20 @@ def test_no_link_keeps_the_plain_demo() -> None:
     assert demo_flight_for_link(None, None, "local_position_ned") == (None, "local_position_ned")
 
 
-def test_a_sik_radio_gets_the_radio_config_and_the_small_target_message() -> None:
+def test_a_sik_radio_gets_the_sik_config_and_the_small_target_message() -> None:
     cfg, msg = demo_flight_for_link("sik57600", None, "auto")
     assert msg == "local_position_ned"
-    assert cfg is not None and Path(cfg.source).name == "mock_case2_radio.toml"
+    assert cfg is not None and Path(cfg.source).name == "mock_case2_sik.toml"
+    assert cfg.vehicle.rate_command_filter_hz > 0  # on top of the radio config
     assert cfg.link.capacity_bytes_s == 5760.0 < NARROW_LINK_BYTES_S
     assert cfg.link.other_downlink_bytes_s == 20 * 40.0  # 20 Hz x 40 B on the same radio
     assert cfg.predictor.link_delay == "uplink" and cfg.predictor.bridge_hz > 0
 
 
 def test_a_wide_link_keeps_follow_target_and_an_explicit_choice_wins() -> None:
-    assert demo_flight_for_link("wifi", None, "auto")[1] == "follow_target"
+    wide, msg = demo_flight_for_link("wifi", None, "auto")
+    assert msg == "follow_target"
+    assert wide is not None and Path(wide.source).name == "mock_case2_radio.toml"
     cfg, msg = demo_flight_for_link("sik57600", None, "follow_target")
     assert msg == "follow_target" and cfg is not None
     assert cfg.link.other_downlink_bytes_s == 20 * 105.0

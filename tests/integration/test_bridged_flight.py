@@ -56,7 +56,7 @@ def test_slow_state_without_the_bridge_is_refused(tmp_path: Path) -> None:
 
 @pytest.mark.integration
 def test_demo_over_a_200_ms_round_trip_with_the_radio_config(tmp_path: Path) -> None:
-    """Issue 13: configs/mock_case2_radio.toml (predictor over the TIMESYNC round trip, bridged)
+    """Issue 13: configs/mock_case2_radio.toml (predictor on the TIMESYNC clock, bridged)
     flies `companion demo --link delay100` (100 ms each way) and lands; the default config
     saturates the rates there before tracking (measured)."""
     proc = _companion("demo", "--link", "delay100", "--config", str(ROOT / "configs" /
@@ -65,7 +65,7 @@ def test_demo_over_a_200_ms_round_trip_with_the_radio_config(tmp_path: Path) -> 
     assert proc.returncode == 0, proc.stderr[-3000:]
     s = json.loads(proc.stdout.strip().splitlines()[-1])
     assert s["landed"] and s["offboard_failsafes"] == 0
-    # measured (15 s): 0.063 m true error, RTT median 203 ms as TIMESYNC estimated it
+    # measured (20 s): 0.055 m true error, RTT median 203 ms as TIMESYNC estimated it
     assert s["rmse_true_ep_m"] is not None and s["rmse_true_ep_m"] < 0.15, s
     assert 150.0 < s["rtt_ms"]["median"] < 260.0
 

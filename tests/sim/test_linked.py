@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from companion.config import load_config
 from companion.sim.linked import fly_linked
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -38,7 +39,9 @@ def test_an_attitude_stream_out_of_phase_with_the_position_flies(tmp_path: Path)
     profile.write_text(f'extends = "{ROOT / "configs" / "links" / "sik57600.toml"}"\n'
                        "[uplink]\njitter_ms = 0.0\n[downlink]\njitter_ms = 0.0\n"
                        "latency_ms = 50.0\n", encoding="utf-8")
-    s, ok = fly_linked(str(profile), duration_s=6.0, seed=2, log_dir=tmp_path, stem="d50")
+    radio = load_config(ROOT / "configs" / "mock_case2_radio.toml")  # not the SiK one
+    s, ok = fly_linked(str(profile), cfg=radio, duration_s=6.0, seed=2, log_dir=tmp_path,
+                       stem="d50")
     assert ok and s["landed"], s["reason"]
     assert s["rmse_true_ep_m"] is not None and s["rmse_true_ep_m"] < 0.10
 
