@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -120,8 +121,6 @@ def cmd_demo(args: argparse.Namespace) -> int:
     cfg, args.target_message = demo_flight_for_link(args.link, cfg, args.target_message)
     try:
         if args.virtual:
-            import time
-
             from companion.sim.linked import fly_linked
 
             stem = "demo-virtual-" + time.strftime("%Y%m%d-%H%M%S", time.gmtime())

@@ -27,7 +27,13 @@ import numpy as np
 
 from companion.app import _summary, downlink_plan, link_figures, session_config
 from companion.config import Config
-from companion.demo import TARGET_NOISE_M, TARGET_RATE_HZ, TARGET_REFERENCE, truth_metrics
+from companion.demo import (
+    TARGET_NOISE_M,
+    TARGET_RATE_HZ,
+    TARGET_REFERENCE,
+    mock_data_rate_args,
+    truth_metrics,
+)
 from companion.demo_cli import demo_flight_for_link
 from companion.flight import FlightCore, FlightOptions
 from companion.flightlog.recorder import open_recorder_in
@@ -53,8 +59,6 @@ class _RadioEnd:
     radio: RadioChannel
     clock: Any
     url: str = "virtual://radio"
-    rx_datagrams: int = 0
-    rx_dropped: int = 0
 
     def send(self, data: bytes) -> bool:
         self.radio.push(UPLINK, data, self.clock())
@@ -82,10 +86,8 @@ def fly_linked(link: str, *, cfg: Config | None = None, duration_s: float = 20.0
     assert cfg is not None
     profile = load_profile(link)
     mock_args = ["--seed", str(seed), "--target-rate", f"{TARGET_RATE_HZ:g}",
-                 "--target-noise", f"{TARGET_NOISE_M:g}", "--target-message", target_message]
-    rate = profile.link.autopilot_data_rate_bytes_s
-    if rate > 0:
-        mock_args += ["--data-rate", f"{rate:g}"]
+                 "--target-noise", f"{TARGET_NOISE_M:g}", "--target-message", target_message,
+                 *mock_data_rate_args(link)]
     base = load_mock_config(mock_config) if mock_config is not None else default_config()
     mcfg = apply_flags(base, build_parser().parse_args(mock_args))
     ap = Autopilot(mcfg)
@@ -146,7 +148,6 @@ def fly_linked(link: str, *, cfg: Config | None = None, duration_s: float = 20.0
                         down.append(data)
                 for data in down:  # one wake-up per datagram, as the asyncio loop reads them
                     loop.process([data])
-                    end.rx_datagrams += 1
                 if now >= next_tick:  # the loop's timer wake-ups between datagrams
                     loop.process([])
                     next_tick = now + TICK_S
