@@ -276,3 +276,26 @@ def test_safety_section_is_optional_validated_and_refuses_unknown_keys(tmp_path)
         f.write_text(f'extends = "{base}"\n[safety]\n{bad}\n')
         with pytest.raises(ConfigError, match=msg):
             load_config(f)
+
+
+def test_bridged_steps_take_the_acceleration_over_the_samples_interval() -> None:
+    """20 Hz samples, steps every 10 ms (the predictor's bridge): roll rate 0 then 1 rad/s one
+    sample later is 20 rad/s^2 over its 50 ms, not 100 rad/s^2 over a step.  At 25 deg that is
+    25 + 9.2 (1 rad/s x 0.16 s) + 5.7 (20 x 0.1 s x 0.05 s) = 39.9 deg: no trip; read per step,
+    28.6 deg of it would be "in the pipe" and trip at 62.8 deg."""
+    def omega(i: int):
+        return (1.0 if i >= 5 else 0.0, 0.0, 0.0)
+
+    def run(stamped: bool):
+        sup = Supervisor(CFG)
+        for i in range(10):
+            stamp = 0.05 * (i // 5) if stamped else None
+            trip = sup.check(i * DT, roll(25.0), omega(i), omega(i), LIM, (0.01, 0.0, 0.0),
+                             stamp)
+            if trip is not None:
+                return trip
+        return None
+
+    assert run(stamped=True) is None
+    trip = run(stamped=False)  # every step taken as a new sample: the old reading
+    assert trip is not None and trip.reason == "tilt_predicted" and trip.value > 60.0

@@ -29,7 +29,7 @@ class SafetyMixin:
         trip = self.supervisor.check(t, rotation_from_q_wxyz(self._att.q_wxyz),
                                      self._att.omega_frd_rad_s, cmd,
                                      lim if lim > 0 else self.cfg.safety.saturation_rate_rad_s,
-                                     o.e_p_m)
+                                     o.e_p_m, self._att.time_boot_ms / 1000.0)
         if trip is None:
             return False
         self._trip(trip, t, out)

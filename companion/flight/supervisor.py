@@ -100,7 +100,9 @@ class Supervisor:
         self.tripped: Trip | None = None
         self._cmds: deque[tuple[float, Vec3]] = deque()  # (t_s, command) of the last delay_s
         self._t_last: float | None = None
-        self._omega_last: Vec3 | None = None  # measured body rates of the last step, rad/s
+        self._omega_last: Vec3 | None = None  # measured body rates of the last sample, rad/s
+        self._omega_t_last: float | None = None  # that sample's own time, s
+        self._accel_rad_s2 = 0.0  # tilt acceleration between the last two samples, rad/s^2
         self._sat: deque[tuple[float, bool]] = deque()  # (t_s, saturated) over the window
         self._n_sat = 0
         self._t_first: float | None = None  # first step seen, s
@@ -110,22 +112,27 @@ class Supervisor:
         self._prev_peak: float | None = None  # in the previous, complete half window
 
     def check(self, t_s: float, r_body_to_ned: Mat3, omega_frd_rad_s: Vec3,
-              omega_cmd_frd_rad_s: Vec3, rate_limit_rad_s: float, e_p_m: Vec3) -> Trip | None:
+              omega_cmd_frd_rad_s: Vec3, rate_limit_rad_s: float, e_p_m: Vec3,
+              sample_t_s: float | None = None) -> Trip | None:
         """One control step: measured attitude and rates, the command about to be sent.
 
         ``omega_cmd_frd_rad_s``: as it will be transmitted (clamped); ``rate_limit_rad_s``: the
-        limit a saturated command sits at (> 0).  Returns the trip of this step, or None (and
-        None on every call after a trip).
+        limit a saturated command sits at (> 0).  ``sample_t_s``: the measured rates' own time
+        (their sample's stamp), when steps run between samples (the predictor's bridge): the
+        angular acceleration is then taken between two samples over their own interval, not
+        over a control step (a 20 Hz sample's change over a 10 ms step reads 5x too large) and
+        held until the next one; None: every step is a new sample.  Returns the trip of this
+        step, or None (and None on every call after a trip).
         """
         if self.tripped is not None:
             return None
         trip = self._check(t_s, r_body_to_ned, omega_frd_rad_s, omega_cmd_frd_rad_s,
-                           rate_limit_rad_s, e_p_m)
+                           rate_limit_rad_s, e_p_m, t_s if sample_t_s is None else sample_t_s)
         self.tripped = trip
         return trip
 
     def _check(self, t: float, r: Mat3, omega: Vec3, cmd: Vec3, lim: float,
-               e_p: Vec3) -> Trip | None:
+               e_p: Vec3, t_sample: float) -> Trip | None:
         c = self.cfg
         if self._t_first is None:
             self._t_first = t
@@ -148,13 +155,16 @@ class Supervisor:
         # what the vehicle is doing says what is in its pipe, whatever was commanded (a rate
         # loop in saturation does not follow the commands linearly): an angular acceleration a
         # (tilting further) means w_cmd(t - d) - w ~ a tau, held over the delay d
-        prev = self._omega_last
-        self._omega_last = omega
-        if prev is not None and dt > 0.0:
-            accel = tilt_rate_rad_s(r, ((omega[0] - prev[0]) / dt, (omega[1] - prev[1]) / dt,
-                                        0.0))
+        prev, t_prev = self._omega_last, self._omega_t_last
+        if t_prev is None or t_sample > t_prev:  # a new sample (or the first)
+            span = t_sample - t_prev if t_prev is not None else 0.0
+            if prev is not None and span > 0.0:
+                self._accel_rad_s2 = tilt_rate_rad_s(r, ((omega[0] - prev[0]) / span,
+                                                         (omega[1] - prev[1]) / span, 0.0))
+            self._omega_last, self._omega_t_last = omega, t_sample
+        if prev is not None:
             tau = max(self.lookahead_s - self.delay_s, 0.0)
-            excess = max(excess, max(accel, 0.0) * tau * self.delay_s)
+            excess = max(excess, max(self._accel_rad_s2, 0.0) * tau * self.delay_s)
         # + dt: the next check comes a step later; by then the vehicle has moved on
         pred_deg = math.degrees(tilt + max(rate, 0.0) * (self.lookahead_s + dt) + excess)
         if pred_deg > c.predicted_tilt_deg:
