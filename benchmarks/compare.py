@@ -141,21 +141,24 @@ class Flight:
     link_report: dict[str, Any] | None = None  # the link emulator's report (--link)
 
 
-def mock_args(speed: float, seed: int, truth: Path, target_rate_hz: float) -> list[str]:
+def mock_args(speed: float, seed: int, truth: Path, target_rate_hz: float,
+              target_message: str = "follow_target") -> list[str]:
     """The mock's flags for the comparison's flight (``companion demo``'s, rate aside)."""
     return ["--speed", f"{speed:g}", "--seed", str(seed), "--truth", str(truth),
-            "--target-rate", f"{target_rate_hz:g}", "--target-noise", f"{TARGET_NOISE_M:g}"]
+            "--target-rate", f"{target_rate_hz:g}", "--target-noise", f"{TARGET_NOISE_M:g}",
+            "--target-message", target_message]
 
 
 def fly_companion(cfg: Config, duration_s: float, speed: float, seed: int, log_dir: Path,
                   stem: str, target_rate_hz: float = TARGET_RATE_HZ,
-                  link: str | None = None) -> Flight:
+                  link: str | None = None, target_message: str = "follow_target") -> Flight:
     """``companion demo``'s flight (``companion.demo.run_demo``) with another config or rate;
     ``link``: through a fresh ``companion link-emulator`` of that profile (``demo --link``)."""
     from companion.demo import run_demo
 
     summary, ok = run_demo(duration_s, speed, log_dir, False, seed=seed, cfg=cfg,
-                           target_rate_hz=target_rate_hz, stem=stem, link=link)
+                           target_rate_hz=target_rate_hz, stem=stem, link=link,
+                           target_message=target_message)
     sidecar = summary.get("sidecar")
     t0, t1 = track_window(Path(sidecar)) if sidecar else (None, None)
     tlog = summary.get("tlog")
@@ -170,7 +173,7 @@ def fly_companion(cfg: Config, duration_s: float, speed: float, seed: int, log_d
 def fly_position(rate_hz: float, duration_s: float, speed: float, seed: int, log_dir: Path,
                  stem: str, offset_ned_m: tuple[float, float, float],
                  takeoff_alt_m: float, velocity_ff: bool = False,
-                 link: str | None = None) -> Flight:
+                 link: str | None = None, target_message: str = "follow_target") -> Flight:
     """The position baseline (benchmarks/position_baseline.py) against its own mock; ``link``:
     through a fresh emulator of that profile (benchmarks/compare_link.py)."""
     from position_baseline import fly
@@ -186,10 +189,11 @@ def fly_position(rate_hz: float, duration_s: float, speed: float, seed: int, log
         from compare_link import fly_position_link
 
         res, mock, err, report = fly_position_link(
-            link, seed, mock_args(speed, seed, truth, TARGET_RATE_HZ), kw, duration_s,
+            link, seed, mock_args(speed, seed, truth, TARGET_RATE_HZ, target_message), kw,
+            duration_s,
             log_dir / f"{stem}.tlog")
     else:
-        mock = start_mock(*mock_args(speed, seed, truth, TARGET_RATE_HZ))
+        mock = start_mock(*mock_args(speed, seed, truth, TARGET_RATE_HZ, target_message))
         try:
             res = fly(mock.onboard_remote, mock.onboard_port, duration_s,
                       log_dir / f"{stem}.tlog", **kw)
@@ -307,8 +311,13 @@ def metrics(f: Flight, offset_ned_m: tuple[float, float, float]) -> dict[str, An
 
 
 def run_method(m: Method, base: Config, duration_s: float, speed: float, seed: int,
-               log_dir: Path, link: str | None = None) -> dict[str, Any]:
+               log_dir: Path, link: str | None = None,
+               target_message: str = "follow_target") -> dict[str, Any]:
     base = load_config(m.config) if m.config is not None else base
+    if link is not None:  # the plan must fit the radio (as demo --link): its capacity
+        from compare_link import fit_link
+
+        base = fit_link(link, base, target_message)
     stem = f"{m.name}-{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}"
     offset = tuple(float(x) for x in base.flight.reference_offset_ned_m)
     assert len(offset) == 3
@@ -317,11 +326,13 @@ def run_method(m: Method, base: Config, duration_s: float, speed: float, seed: i
     try:
         if m.position_hz is not None:
             f = fly_position(m.position_hz, duration_s, speed, seed, log_dir, stem, off3,
-                             float(base.flight.takeoff_altitude_m), m.velocity_ff, link)
+                             float(base.flight.takeoff_altitude_m), m.velocity_ff, link,
+                             target_message)
         else:
             cfg = replace_section(base, "trigger", **m.trigger) if m.trigger else base
             cfg = replace_section(cfg, "flight", **m.flight) if m.flight else cfg
-            f = fly_companion(cfg, duration_s, speed, seed, log_dir, stem, m.target_rate_hz, link)
+            f = fly_companion(cfg, duration_s, speed, seed, log_dir, stem, m.target_rate_hz, link,
+                              target_message)
         row = metrics(f, off3)
         row.update(f.notes)
         if link is not None:
@@ -426,7 +437,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "compare", help="logs go here")
     ap.add_argument("--config", type=Path, default=None,
                     help="the companion's config for event and periodic_* (default: the link "
-                         "profile; with --autopilot px4: configs/px4_sitl.toml)")
+                         "profile; with --link: what companion demo --link flies, e.g. "
+                         "configs/mock_case2_sik.toml through a SiK radio; with --autopilot px4: "
+                         "configs/px4_sitl.toml)")
     ap.add_argument("--autopilot", choices=("mock", "px4"), default="mock",
                     help="fly each method against a fresh sitl_mock (default) or PX4 SITL")
     ap.add_argument("--link", default=None, metavar="NAME",
@@ -437,15 +450,18 @@ def main(argv: list[str] | None = None) -> int:
         import compare_px4
 
         return compare_px4.main(ap, args, argv)
-    args.config = args.config or LINK_CONFIG
-    if args.link is not None:
+    target_message = "follow_target"
+    if args.link is not None:  # without --config: the flight companion demo --link flies
         from companion.config import ConfigError
-        from companion.linkemu.profile import load_profile
+        from companion.config_files import resolve_config
+        from companion.demo_cli import link_flight_choice
 
         try:
-            load_profile(args.link)
+            config_name, target_message = link_flight_choice(args.link)
         except ConfigError as exc:
             ap.error(str(exc))
+        args.config = args.config or resolve_config(config_name)
+    args.config = args.config or LINK_CONFIG
     if not args.speed > 0 or not args.duration > SETTLE_S:
         ap.error(f"need --speed > 0 and --duration > {SETTLE_S:g} s")
     wanted = [s.strip() for s in args.methods.split(",") if s.strip()]
@@ -463,7 +479,7 @@ def main(argv: list[str] | None = None) -> int:
         if not args.json:
             print(f"flying {m.name} ...", file=sys.stderr, flush=True)
         results[m.name] = run_method(m, base, args.duration, args.speed, args.seed, log_dir,
-                                     args.link)
+                                     args.link, target_message)
     head = add_ratios(results)
     if args.link is not None:
         from compare_link import judge
@@ -474,7 +490,8 @@ def main(argv: list[str] | None = None) -> int:
                    "target_rate_hz": TARGET_RATE_HZ, "target_noise_m": TARGET_NOISE_M,
                    "config": str(args.config), "settle_s": SETTLE_S,
                    "link_57600_b_s": LINK_57600_B_S, "log_dir": str(log_dir),
-                   "link": args.link, "load_average_start": list(args.load_start),
+                   "link": args.link, "target_message": target_message,
+                   "load_average_start": list(args.load_start),
                    "load_average_end": list(os.getloadavg()),
                    "command": " ".join([Path(sys.argv[0]).name, *(argv if argv is not None else sys.argv[1:])])}}
     (log_dir / "compare.json").write_text(json.dumps(doc, indent=1), encoding="utf-8")

@@ -5,7 +5,11 @@ child (companion/linkemu/launch.py) of the same profile (configs/links/NAME.toml
 ``--seed`` as its mock, between the mock and the client:
 
 * the companion's methods (``event``, ``periodic_*`` ...) fly ``companion demo --link NAME``'s
-  flight (``companion.demo.run_demo(link=...)``);
+  flight (``companion.demo.run_demo(link=...)``): without ``--config`` the demo's own choice
+  for that link (companion.demo_cli.link_flight_choice: configs/mock_case2_sik.toml and 40 B
+  LOCAL_POSITION_NED target reports through a SiK radio, configs/mock_case2_radio.toml and
+  FOLLOW_TARGET through a wider link), every config's downlink plan sized to the radio
+  (:func:`fit_link`); every row's mock sends the same target message;
 * the position baseline's mock sends to the emulator's autopilot side and the baseline client
   (benchmarks/position_baseline.py) listens where the emulator delivers the downlink and sends
   to the emulator's companion side (:func:`fly_position_link`), so its setpoints and its
@@ -119,6 +123,15 @@ def share_in_track_window(tlog: Path, t0_s: float, t1_s: float, capacity_b_s: fl
     s = share_of(up, down, capacity_b_s, duplex)
     return {"link_share_track": s["link_share"], "link_track_up_bytes_per_s": up,
             "link_track_down_bytes_per_s": down, "link_track_wall_s": span}
+
+
+def fit_link(link: str, cfg: Any, target_message: str) -> Any:
+    """``cfg`` as ``companion demo --link`` flies it: with a downlink plan ([link] max_share
+    below 1) and no capacity of its own, the radio's capacity and the target's reports
+    (``target_message`` at 20 Hz) on the same link (companion.demo_cli.demo_flight_for_link)."""
+    from companion.demo_cli import demo_flight_for_link
+
+    return demo_flight_for_link(link, cfg, target_message)[0]
 
 
 def fly_position_link(link: str, seed: int, mock_extra: list[str], fly_kw: dict[str, Any],

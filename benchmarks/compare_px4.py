@@ -102,13 +102,15 @@ PX4_DEFAULT = ("event", "periodic_20", "periodic_50", BASELINE)
 
 
 # ------------------------------------------------------------------ flying
-def derived_config(base: Path, m: Method, folder: Path) -> Path:
-    """``base`` itself, or a TOML in ``folder`` that extends it with ``m``'s sections."""
-    if not m.trigger and not m.flight:
+def derived_config(base: Path, m: Method, folder: Path,
+                   link: dict[str, Any] | None = None) -> Path:
+    """``base`` itself, or a TOML in ``folder`` that extends it with ``m``'s sections (and
+    ``link``: values of its ``[link]`` section, the radio's capacity)."""
+    if not m.trigger and not m.flight and not link:
         return base
     lines = [f"extends = {json.dumps(str(base.resolve()))}",
              f"# compare.py --autopilot px4: {m.name}"]
-    for section, values in (("trigger", m.trigger), ("flight", m.flight)):
+    for section, values in (("trigger", m.trigger), ("flight", m.flight), ("link", link)):
         if values:
             lines.append(f"[{section}]")
             lines += [f"{k} = {json.dumps(v)}  # set by compare.py ({m.name})" for k, v in values.items()]
@@ -145,22 +147,34 @@ def _last_json(text: str) -> dict[str, Any] | None:
     return None
 
 
-def fly_px4(m: Method, config: Path, duration_s: float, speed: float, folder: Path) -> dict[str, Any]:
-    """One method against a fresh PX4 + observer; the files it left (paths) and how it ended."""
+def fly_px4(m: Method, config: Path, duration_s: float, speed: float, folder: Path,
+            link: str | None = None, seed: int = 0) -> dict[str, Any]:
+    """One method against a fresh PX4 + observer; the files it left (paths) and how it ended.
+    ``link``: through a ``companion link-emulator`` of that profile in the same namespace
+    (benchmarks/compare_px4_link.py), seeded with ``seed``."""
+    from compare_px4_link import (
+        EMULATED_PORTS,
+        limit_onboard_rate,
+        link_section,
+        start_emulator_in,
+        stop_emulator,
+    )
+
     from tests.px4.sitl import px4_sitl
 
     folder.mkdir(parents=True, exist_ok=True)
-    cfg_path = derived_config(config, m, folder)
+    cfg_path = derived_config(config, m, folder, link_section(link, config) if link else None)
     obs_path = folder / "observer.jsonl"
     timeout_s = 60.0 + (duration_s + FLIGHT_MARGIN_S) / speed
+    listen, send = ("14540", "14580") if link is None else EMULATED_PORTS
     if m.position_hz is not None:
         argv = [sys.executable, str(ROOT / "benchmarks" / "position_baseline.py"), "--listen",
-                "14540", "--send", "14580", "--reference", "builtin", "--config", str(cfg_path),
+                listen, "--send", send, "--reference", "builtin", "--config", str(cfg_path),
                 "--rate", f"{m.position_hz:g}", "--duration", f"{duration_s:g}", "--out",
                 str(folder), "--stem", m.name, "--wall-timeout", f"{timeout_s:g}"]
         argv += ["--velocity-ff"] if m.velocity_ff else []
     else:
-        argv = [sys.executable, "-m", "companion", "run", "--target", "udp:127.0.0.1:14540",
+        argv = [sys.executable, "-m", "companion", "run", "--target", f"udp:127.0.0.1:{listen}",
                 "--config", str(cfg_path), "--reference", "builtin", "--duration",
                 f"{duration_s:g}", "--log", str(folder), "--json", "--quiet"]
     with px4_sitl(speed=speed, log_dir=folder, keep=[config.resolve().parent]) as run:
@@ -169,10 +183,17 @@ def fly_px4(m: Method, config: Path, duration_s: float, speed: float, folder: Pa
         why = _wait_observer(obs_path, obs)
         if why is not None:
             return {"ok": False, "reason": why, "observer": str(obs_path)}
-        proc = run.ns.run(argv, timeout_s=timeout_s + 30.0)
+        emulator = None
+        if link:
+            limit_onboard_rate(run, link)
+            emulator = start_emulator_in(run.ns, link, seed)
+        try:
+            proc = run.ns.run(argv, timeout_s=timeout_s + 30.0)
+        finally:
+            report = stop_emulator(emulator) if emulator is not None else None
     summary = _last_json(proc.stdout or "") or {}
     out: dict[str, Any] = {"observer": str(obs_path), "config_flown": str(cfg_path),
-                           "rc": proc.returncode, "summary": summary}
+                           "rc": proc.returncode, "summary": summary, "link_report": report}
     if not summary:
         return {**out, "ok": False, "reason": f"no JSON from the client (rc {proc.returncode}): "
                 f"{(proc.stderr or '').strip()[-400:]}"}
@@ -342,11 +363,17 @@ def metrics_px4(f: dict[str, Any], cfg: Config) -> dict[str, Any]:
 
 # ------------------------------------------------------------------ the run
 def run_px4_method(m: Method, config: Path, duration_s: float, speed: float,
-                   log_dir: Path) -> dict[str, Any]:
+                   log_dir: Path, link: str | None = None, seed: int = 0) -> dict[str, Any]:
     wall0 = time.monotonic()
     try:
-        f = fly_px4(m, config, duration_s, speed, log_dir / m.name)
+        f = fly_px4(m, config, duration_s, speed, log_dir / m.name, link, seed)
         row = metrics_px4(f, load_config(Path(f.get("config_flown", config))))
+        if link is not None:
+            from compare_link import link_columns
+
+            t0, t1 = f.get("track", (None, None))
+            row.update(link_columns(f.get("link_report"), Path(f["tlog"]) if f.get("tlog")
+                                    else None, t0, t1))
         s = f.get("summary") or {}
         row.update(ok=f["ok"], reason=f.get("reason"), tlog=f.get("tlog"), observer=f.get("observer"),
                    track_start_s=f.get("track", (None, None))[0],
@@ -401,13 +428,23 @@ def headline_px4(results: dict[str, dict[str, Any]]) -> dict[str, Any]:
 
 
 def run_px4(methods: list[Method], config: Path, duration_s: float, speed: float,
-            log_dir: Path, quiet: bool) -> tuple[dict[str, dict[str, Any]], dict[str, Any]]:
+            log_dir: Path, quiet: bool, link: str | None = None,
+            seed: int = 0) -> tuple[dict[str, dict[str, Any]], dict[str, Any]]:
     results: dict[str, dict[str, Any]] = {}
     for m in methods:
         if not quiet:
             print(f"flying {m.name} against PX4 SITL ...", file=sys.stderr, flush=True)
-        results[m.name] = run_px4_method(m, config, duration_s, speed, log_dir)
-    return results, headline_px4(results)
+        results[m.name] = run_px4_method(m, config, duration_s, speed, log_dir, link, seed)
+    head = headline_px4(results)
+    if link is not None:
+        from compare_link import judge
+        from compare_px4_link import judge_px4
+
+        head["px4_link_bar"] = judge_px4(results, link)
+        # the share judgement of compare.py --link, on PX4's estimate (rmse_est_m)
+        head["link_judgement"] = judge({n: {**r, "rmse_ep_m": r.get("rmse_est_m")}
+                                        for n, r in results.items()})
+    return results, head
 
 
 def print_table_px4(results: dict[str, dict[str, Any]], head: dict[str, Any], args: Any) -> None:
@@ -420,10 +457,17 @@ def print_table_px4(results: dict[str, dict[str, Any]], head: dict[str, Any], ar
     cols = ("method", "ok", "rmse est", "max est", "rmse true", "max true", "est-true",
             "setpoints/s", "setpoint B/s", "uplink B/s", "share 57600", "tilt max",
             "tilt true", "speed")
+    link = getattr(args, "link", None)
+    if link:
+        import compare_link
+
+        cols += compare_link.table_columns()
+        t.title += f"; through link-emulator --profile {link} --seed {args.seed}"
     for col in cols:
         t.add_column(col, justify="left" if col == "method" else "right")
     for name, r in results.items():
         share = r.get("share_57600")
+        extra = compare_link.table_cells(r) if link else []
         t.add_row(name, "yes" if r.get("ok") else "NO", _fmt(r.get("rmse_est_m"), ".3f"),
                   _fmt(r.get("max_est_m"), ".3f"), _fmt(r.get("rmse_true_m"), ".3f"),
                   _fmt(r.get("max_true_m"), ".3f"), _fmt(r.get("est_vs_true_rms_m"), ".3f"),
@@ -431,8 +475,8 @@ def print_table_px4(results: dict[str, dict[str, Any]], head: dict[str, Any], ar
                   _fmt(r.get("uplink_bytes_per_s"), ".0f"),
                   _fmt(share * 100 if isinstance(share, float) else None, ".1f") + " %",
                   _fmt(r.get("max_tilt_deg"), ".1f"), _fmt(r.get("max_tilt_true_deg"), ".1f"),
-                  _fmt(r.get("speed_measured"), ".2f"))
-    con = Console(width=220)
+                  _fmt(r.get("speed_measured"), ".2f"), *extra)
+    con = Console(width=260 if link else 220)
     con.print(t)
     for name, r in results.items():
         off = r.get("truth_offset_ned_m")
@@ -446,12 +490,36 @@ def print_table_px4(results: dict[str, dict[str, Any]], head: dict[str, Any], ar
               f"{_fmt(head['position_20_rmse_true_over_event'], '.1f')} (truth); event B/s / "
               f"position_20 B/s = {_fmt(head['event_bytes_over_position_20'], '.3f')}; "
               f"done-when checks: {head['done_when']}")
+    if link:
+        bar = head["px4_link_bar"]
+        con.print(f"issue 13's bar through {link}: the event row ok (landed, no failsafe) and "
+                  f"rmse est <= {bar['bar_m']:g} m: "
+                  f"{'yes' if bar['event_within_bar'] else 'NO'} (ok {bar['event_ok']}, estimate "
+                  f"{_fmt(bar['event_rmse_est_m'], '.3f')} m, truth "
+                  f"{_fmt(bar['event_rmse_true_m'], '.3f')} m of which estimate - truth "
+                  f"{_fmt(bar['event_est_vs_true_rms_m'], '.3f')} m, offboard failsafes "
+                  f"{bar['event_offboard_failsafes']})")
+        for line in compare_link.summary_lines(results, head["link_judgement"]):
+            con.print(line)
 
 
 def main(ap: Any, args: Any, argv: list[str] | None) -> int:
     """compare.py's ``main`` with ``--autopilot px4`` (its parser and parsed arguments)."""
     if not args.speed > 0 or not args.duration > SETTLE_S:
         ap.error(f"need --speed > 0 and --duration > {SETTLE_S:g} s")
+    if args.link is not None:
+        from compare_px4_link import PX4_LINK_CONFIG
+
+        from companion.config import ConfigError
+        from companion.linkemu.profile import load_profile
+
+        try:
+            load_profile(args.link)
+        except ConfigError as exc:
+            ap.error(str(exc))
+        if args.speed != 1.0:
+            ap.error("--autopilot px4 --link needs --speed 1: the emulator delays in wall seconds")
+        args.config = args.config or PX4_LINK_CONFIG
     args.config = args.config or PX4_CONFIG
     known = {m.name: m for m in PX4_METHODS}
     wanted = [s.strip() for s in args.methods.split(",") if s.strip()] or list(PX4_DEFAULT)
@@ -468,11 +536,12 @@ def main(ap: Any, args: Any, argv: list[str] | None) -> int:
     log_dir = (args.out / "px4" / time.strftime("%Y%m%d-%H%M%S", time.gmtime())).resolve()
     log_dir.mkdir(parents=True, exist_ok=True)
     results, head = run_px4([known[w] for w in wanted], args.config, args.duration,
-                           args.speed, log_dir, args.json)
+                           args.speed, log_dir, args.json, args.link, args.seed)
     doc = {**results, "headline": head,
            "run": {"autopilot": "px4", "duration_s": args.duration, "speed": args.speed,
                    "config": str(args.config), "settle_s": SETTLE_S, "at_rest_s": AT_REST_S,
                    "truth_hz": TRUTH_HZ, "link_57600_b_s": LINK_57600_B_S,
+                   "link": args.link, "seed": args.seed,
                    "log_dir": str(log_dir),
                    "command": " ".join([Path(sys.argv[0]).name,
                                         *(argv if argv is not None else sys.argv[1:])])}}

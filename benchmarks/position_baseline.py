@@ -8,8 +8,9 @@ control path: heartbeat 1 Hz, setpoints for 1 s, DO_SET_MODE (1, 6, 0) OFFBOARD,
 to ``takeoff_alt_m`` by the setpoints themselves, track for ``duration_s``, DO_SET_MODE AUTO.LAND
 (1, 4, 6), wait for the disarm.
 
-Two sources of the path: the moving target's FOLLOW_TARGET reports (the mock's target, projected
-about GPS_GLOBAL_ORIGIN), or, with ``builtin`` (a ``[reference]`` config section), the paper's
+Two sources of the path: the moving target's reports (FOLLOW_TARGET projected about
+GPS_GLOBAL_ORIGIN, or LOCAL_POSITION_NED already in the local frame, as ``sitl-mock
+--target-message local_position_ned`` sends over a narrow radio), or, with ``builtin`` (a ``[reference]`` config section), the paper's
 (40) computed here at the autopilot's time ``t`` (time_boot_ms, s): exactly the path
 ``companion run --reference builtin`` tracks (companion.sim.reference.paper_reference), so the
 two fly the same p_d(t) on a real PX4 that has no target.
@@ -196,7 +197,9 @@ def fly(listen_port: int, send_port: int, duration_s: float, tlog_path: Path, *,
                                        f", timed telemetry: {'yes' if t_v is not None else 'no'}")
                         if builtin is None:
                             res.reason += (", GPS_GLOBAL_ORIGIN to place the target's reports: "
-                                           + ("yes" if plane is not None else "no"))
+                                           + ("yes" if plane is not None else "no")
+                                           + ", a placed target report: "
+                                           + ("yes" if target is not None else "no"))
                         res.reason += ")"
                     break
                 # before the autopilot clock is known, heartbeat on the wall clock
@@ -230,11 +233,16 @@ def fly(listen_port: int, send_port: int, duration_s: float, tlog_path: Path, *,
                                 t_v, new_time = t_new, True
                         elif name == "COMMAND_ACK" and msg.result != mavlink.MAV_RESULT_ACCEPTED:
                             res.notes.append(f"command {msg.command} result {msg.result}")
-                    elif (msg.get_srcSystem() == TARGET_SYSID and name == "FOLLOW_TARGET"
-                          and plane is not None):
-                        target = plane.to_ned(msg.lat * 1e-7, msg.lon * 1e-7, msg.alt)
+                    elif msg.get_srcSystem() == TARGET_SYSID and (
+                            (name == "FOLLOW_TARGET" and plane is not None)
+                            or name == "LOCAL_POSITION_NED"):
+                        if name == "FOLLOW_TARGET":
+                            target = plane.to_ned(msg.lat * 1e-7, msg.lon * 1e-7, msg.alt)
+                            t_report = msg.timestamp / 1000.0
+                        else:  # already in the vehicle's local NED frame (no origin needed)
+                            target, t_report = (msg.x, msg.y, msg.z), msg.time_boot_ms / 1000.0
                         if velocity_ff:
-                            history.append((msg.timestamp / 1000.0, target))
+                            history.append((t_report, target))
                             while history and history[0][0] < history[-1][0] - FF_WINDOW_S:
                                 history.pop(0)
                         if phase == "track":
@@ -252,7 +260,8 @@ def fly(listen_port: int, send_port: int, duration_s: float, tlog_path: Path, *,
                 main_mode = (custom_mode >> 16) & 0xFF
                 sub_mode = (custom_mode >> 24) & 0xFF
                 if phase == "wait":
-                    if ap_heard and (plane is not None or builtin is not None):
+                    if ap_heard and (plane is not None or builtin is not None
+                                     or target is not None):
                         hold = (p_v[0], p_v[1], p_v[2] - takeoff_alt_m)
                         go("entry", t)
                     else:

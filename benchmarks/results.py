@@ -20,8 +20,9 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from bench_core import machine  # noqa: E402  (one description of the machine for all figures)
 
-# compare.py --link: the issue's rows, the demo's flight config and the fast periodic stream
-LINK_METHODS = "event,event_flight,periodic_20,periodic_50,periodic_250,position_20"
+# compare.py --link: the issue's rows (each companion row flies the demo's config for that link);
+# the fast periodic stream only where it can fit (WiFi)
+LINK_METHODS = "event,periodic_20,periodic_50,position_20"
 
 BENCHMARKS = [
     ("Controller step and simulation speed (issue 2, issue 8: l = 9, 27, 81 rules)",
@@ -49,7 +50,11 @@ BENCHMARKS = [
     ("Event-triggered companion vs periodic and position streaming over WiFi: "
      "compare.py --link wifi (issue 13)",
      ["benchmarks/compare.py", "--link", "wifi", "--duration", "12", "--speed", "1",
-      "--methods", LINK_METHODS], []),
+      "--methods", LINK_METHODS + ",periodic_250"], []),
+    ("Event-triggered companion vs position streaming on PX4 SITL over a SiK 57600 radio: "
+     "compare.py --autopilot px4 --link sik57600 (issue 13)",
+     ["benchmarks/compare.py", "--autopilot", "px4", "--link", "sik57600", "--duration", "20",
+      "--speed", "1", "--methods", "event,position_20"], []),
     ("Event-triggered companion vs periodic and position streaming on PX4 SITL (issue 12)",
      ["benchmarks/compare.py", "--autopilot", "px4", "--duration", "20", "--speed", "1"], []),
     ("One flight config on the PX4-like mock and on PX4 SITL (issue 12)",

@@ -95,13 +95,25 @@ def demo_flight_for_link(link: str | None, cfg: Config | None,
     from companion.linkemu.profile import load_profile
 
     profile = load_profile(link)
-    narrow = 0 < profile.link.capacity_bytes_s < NARROW_LINK_BYTES_S
+    config_name, auto_message = link_flight_choice(link)
     if cfg is None:
-        cfg = load_config(resolve_config(SIK_FLIGHT_CONFIG if narrow else RADIO_FLIGHT_CONFIG))
+        cfg = load_config(resolve_config(config_name))
     if target_message == "auto":
-        target_message = "local_position_ned" if narrow else "follow_target"
+        target_message = auto_message
     return _link_capacity_from(profile, cfg, TARGET_FRAME_B[target_message] * TARGET_RATE_HZ), \
         target_message
+
+
+def link_flight_choice(link: str) -> tuple[str, str]:
+    """(shipped flight config, target message) ``companion demo --link NAME`` picks without
+    ``--config`` / with ``--target-message auto``: the SiK config and 40 B LOCAL_POSITION_NED
+    reports through a link narrower than ``NARROW_LINK_BYTES_S``, else the radio config and
+    FOLLOW_TARGET."""
+    from companion.linkemu.profile import load_profile
+
+    narrow = 0 < load_profile(link).link.capacity_bytes_s < NARROW_LINK_BYTES_S
+    return ((SIK_FLIGHT_CONFIG, "local_position_ned") if narrow
+            else (RADIO_FLIGHT_CONFIG, "follow_target"))
 
 
 def cmd_demo(args: argparse.Namespace) -> int:

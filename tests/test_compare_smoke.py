@@ -270,6 +270,27 @@ def test_compare_over_the_wifi_emulator_counts_both_directions_of_every_row(tmp_
 
 
 @pytest.mark.integration
+def test_compare_over_a_sik_radio_flies_the_demo_choice(tmp_path: Path) -> None:
+    """Without --config, --link sik57600 flies what companion demo --link sik57600 flies: the
+    SiK config, the target in 40 B LOCAL_POSITION_NED reports, for every row's mock; the
+    position baseline then needs no GPS_GLOBAL_ORIGIN, and tracks through the radio."""
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "compare.py"), "--link", "sik57600",
+         "--duration", "6", "--speed", "1", "--methods", "position_20", "--json", "--out",
+         str(tmp_path)],
+        capture_output=True, text=True, timeout=180, cwd=str(ROOT))
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    doc = json.loads(proc.stdout)
+    assert Path(doc["run"]["config"]).name == "mock_case2_sik.toml"
+    assert doc["run"]["target_message"] == "local_position_ned"
+    row = doc["position_20"]
+    assert row["ok"], row.get("reason")
+    assert row["tracking_s"] > 5.0 and math.isfinite(row["rmse_ep_m"])
+    rep = row["link_emulator"]
+    assert rep["profile"] == "sik57600" and rep["capacity_bytes_s"] == 5760.0
+
+
+@pytest.mark.integration
 def test_position_baseline_waiting_without_an_origin_says_so(tmp_path: Path) -> None:
     """Over a saturated radio the baseline may never hear GPS_GLOBAL_ORIGIN: its wall-clock
     timeout names what it heard and what it still waited for (real UDP, real frames)."""

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from companion.config import ConfigError, load_config
-from companion.demo_cli import NARROW_LINK_BYTES_S, demo_flight_for_link
+from companion.demo_cli import NARROW_LINK_BYTES_S, demo_flight_for_link, link_flight_choice
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -46,3 +46,12 @@ def test_an_explicit_config_is_flown_as_given() -> None:
 def test_a_bad_profile_is_one_config_error() -> None:
     with pytest.raises(ConfigError, match="nope"):
         demo_flight_for_link("nope", None, "auto")
+
+
+def test_the_choice_alone_names_the_shipped_config_and_message() -> None:
+    """What benchmarks/compare.py --link flies without --config (the demo's own choice)."""
+    assert link_flight_choice("sik57600") == ("mock_case2_sik", "local_position_ned")
+    assert link_flight_choice("sik57600_lossy") == ("mock_case2_sik", "local_position_ned")
+    assert link_flight_choice("wifi") == ("mock_case2_radio", "follow_target")
+    with pytest.raises(ConfigError, match="nope"):
+        link_flight_choice("nope")

@@ -64,3 +64,30 @@ def test_compare_px4_rows_have_estimate_and_truth_metrics(tmp_path: Any) -> None
             _finite(ev, key)
         assert ev["setpoints_per_s"] > 0
         assert math.isfinite(doc["headline"]["event_bytes_over_position_20"])
+
+
+def test_compare_px4_through_the_sik_emulator_limits_px4_to_the_radio(tmp_path: Any) -> None:
+    """``--link sik57600``: PX4 (real time) behind a link emulator in its namespace, its onboard
+    link restarted at the radio's 2880 B/s as on a TELEM port (benchmarks/compare_px4_link.py):
+    PX4 then offers the radio no more than that, the position baseline flies through it, and
+    the row gets the emulator's counts and the link share."""
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "compare.py"), "--autopilot", "px4",
+         "--link", "sik57600", "--methods", "position_20", "--duration", "6", "--speed", "1",
+         "--json", "--out", str(tmp_path)],
+        capture_output=True, text=True, timeout=900, cwd=str(ROOT))
+    assert proc.stdout.strip(), f"no JSON (rc {proc.returncode}):\n{proc.stderr[-3000:]}"
+    doc = json.loads(proc.stdout)
+    assert doc["run"]["link"] == "sik57600"
+    pos = doc["position_20"]
+    assert pos["ok"], pos.get("reason")
+    rep = pos["link_emulator"]
+    assert rep is not None and rep["profile"] == "sik57600", pos.get("reason")
+    offered_b_s = rep["downlink"]["received_bytes"] / rep["duration_s"]
+    assert 500.0 < offered_b_s <= 2880.0 * 1.1  # PX4 SITL alone streams 23 kB/s on this link
+    assert 0.0 < pos["link_share"] < 1.0
+    # the baseline is clocked on PX4's timed telemetry, which PX4 thins to fit 2880 B/s:
+    # measured 11 setpoints/s (20 on loopback)
+    assert 5.0 <= pos["setpoints_per_s"] <= 20.5
+    bar = doc["headline"]["px4_link_bar"]
+    assert bar["link"] == "sik57600" and bar["event_within_bar"] is False  # no event row here
