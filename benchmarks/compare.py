@@ -331,6 +331,10 @@ def run_method(m: Method, base: Config, duration_s: float, speed: float, seed: i
         else:
             cfg = replace_section(base, "trigger", **m.trigger) if m.trigger else base
             cfg = replace_section(cfg, "flight", **m.flight) if m.flight else cfg
+            if link is not None:
+                from compare_link import same_plan_as_event
+
+                cfg = same_plan_as_event(cfg)
             f = fly_companion(cfg, duration_s, speed, seed, log_dir, stem, m.target_rate_hz, link,
                               target_message)
         row = metrics(f, off3)

@@ -9,7 +9,8 @@ child (companion/linkemu/launch.py) of the same profile (configs/links/NAME.toml
   for that link (companion.demo_cli.link_flight_choice: configs/mock_case2_sik.toml and 40 B
   LOCAL_POSITION_NED target reports through a SiK radio, configs/mock_case2_radio.toml and
   FOLLOW_TARGET through a wider link), every config's downlink plan sized to the radio
-  (:func:`fit_link`); every row's mock sends the same target message;
+  (:func:`fit_link`), the periodic rows planned as the event row (:func:`same_plan_as_event`);
+  every row's mock sends the same target message;
 * the position baseline's mock sends to the emulator's autopilot side and the baseline client
   (benchmarks/position_baseline.py) listens where the emulator delivers the downlink and sends
   to the emulator's companion side (:func:`fly_position_link`), so its setpoints and its
@@ -132,6 +133,21 @@ def fit_link(link: str, cfg: Any, target_message: str) -> Any:
     from companion.demo_cli import demo_flight_for_link
 
     return demo_flight_for_link(link, cfg, target_message)[0]
+
+
+def same_plan_as_event(cfg: Any) -> Any:
+    """A periodic row through a radio gets the event row's downlink plan: the uplink reserved for
+    the event-triggered rate (companion.link.downlink.reserved_setpoints_hz), not its own
+    stream, so every companion row asks for the same telemetry at the same rate and differs
+    only by its setpoints (their bytes are then what the row adds to the link share); planned
+    for its own stream, periodic_20 would not fit 60 % of a SiK radio at all."""
+    from companion.config import replace_section
+    from companion.link.downlink import reserved_setpoints_hz
+
+    if cfg.trigger.transmit != "periodic" or cfg.link.uplink_setpoints_hz > 0:
+        return cfg
+    return replace_section(cfg, "link",
+                           uplink_setpoints_hz=reserved_setpoints_hz("event", 0.0, 0.0))
 
 
 def fly_position_link(link: str, seed: int, mock_extra: list[str], fly_kw: dict[str, Any],
