@@ -177,7 +177,10 @@ def fly_px4(m: Method, config: Path, duration_s: float, speed: float, folder: Pa
         argv = [sys.executable, "-m", "companion", "run", "--target", f"udp:127.0.0.1:{listen}",
                 "--config", str(cfg_path), "--reference", "builtin", "--duration",
                 f"{duration_s:g}", "--log", str(folder), "--json", "--quiet"]
-    with px4_sitl(speed=speed, log_dir=folder, keep=[config.resolve().parent]) as run:
+    keep = [config.resolve().parent]  # folders the namespace's processes read (its /tmp is private)
+    if link and Path(link).is_file():  # a profile file of the user's (the emulator reads it)
+        keep.append(Path(link).resolve().parent)
+    with px4_sitl(speed=speed, log_dir=folder, keep=keep) as run:
         obs = run.observer(obs_path, "--truth-hz", f"{TRUTH_HZ:g}", "--mode-hz", f"{CLOCK_HZ:g}",
                            "--origin")
         why = _wait_observer(obs_path, obs)
