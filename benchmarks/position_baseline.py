@@ -11,9 +11,10 @@ to ``takeoff_alt_m`` by the setpoints themselves, track for ``duration_s``, DO_S
 Two sources of the path: the moving target's reports (FOLLOW_TARGET projected about
 GPS_GLOBAL_ORIGIN, or LOCAL_POSITION_NED already in the local frame, as ``sitl-mock
 --target-message local_position_ned`` sends over a narrow radio), or, with ``builtin`` (a
-``[reference]`` config section), the paper's (40) computed here at the autopilot's time ``t`` (time_boot_ms, s): exactly the path
-``companion run --reference builtin`` tracks (companion.sim.reference.paper_reference), so the
-two fly the same p_d(t) on a real PX4 that has no target.
+``[reference]`` config section), the paper's (40) computed here at the autopilot's time ``t``
+(time_boot_ms, s): exactly the path ``companion run --reference builtin`` tracks
+(companion.sim.reference.paper_reference), so the two fly the same p_d(t) on a real PX4 that
+has no target.
 
 Every rate and timeout is on the autopilot's clock (``time_boot_ms`` of its telemetry), so
 a mock at ``--speed N`` gets a 20 Hz stream of *its* seconds.  Every frame received and sent goes
