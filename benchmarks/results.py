@@ -51,6 +51,9 @@ BENCHMARKS = [
      "compare.py --link wifi (issue 13)",
      ["benchmarks/compare.py", "--link", "wifi", "--duration", "12", "--speed", "1",
       "--methods", LINK_METHODS + ",periodic_250"], []),
+    ("Across a delay in process, and companion demo through each link profile: "
+     "benchmarks/link_delay.py (issue 13)",
+     ["benchmarks/link_delay.py"], ["--seeds", "0", "1"]),
     ("Event-triggered companion vs position streaming on PX4 SITL over a SiK 57600 radio: "
      "compare.py --autopilot px4 --link sik57600 (issue 13)",
      ["benchmarks/compare.py", "--autopilot", "px4", "--link", "sik57600", "--duration", "20",
