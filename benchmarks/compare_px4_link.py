@@ -29,7 +29,6 @@ failsafe (:func:`judge_px4`).
 
 from __future__ import annotations
 
-import json
 import os
 import select
 import signal
@@ -118,14 +117,9 @@ def stop_emulator(proc: subprocess.Popen[str]) -> dict[str, Any] | None:
     except subprocess.TimeoutExpired:
         os.killpg(proc.pid, signal.SIGKILL)
         out, _ = proc.communicate()
-    for line in reversed((out or "").splitlines()):
-        if line.startswith("{"):
-            try:
-                rep: dict[str, Any] = json.loads(line)
-                return rep
-            except ValueError:
-                return None
-    return None
+    from companion.linkemu.launch import report_from_output
+
+    return report_from_output(out or "")
 
 
 def judge_px4(results: dict[str, dict[str, Any]], link: str) -> dict[str, Any]:

@@ -44,14 +44,19 @@ class EmulatorProcess:
         if self.stderr_file is not None:
             self.stderr_file.close()
             self.stderr_file = None
-        for line in reversed(out.splitlines()):
-            if line.startswith("{"):
-                try:
-                    rep: dict[str, Any] = json.loads(line)
-                    return rep
-                except ValueError:
-                    return None
-        return None
+        return report_from_output(out)
+
+
+def report_from_output(out: str) -> dict[str, Any] | None:
+    """The JSON report ``companion link-emulator --json`` prints last on its way out, or None."""
+    for line in reversed(out.splitlines()):
+        if line.startswith("{"):
+            try:
+                rep: dict[str, Any] = json.loads(line)
+                return rep
+            except ValueError:
+                return None
+    return None
 
 
 def start_emulator(profile: str, autopilot_port: int, autopilot_bind_port: int,
