@@ -19,7 +19,9 @@ anchors it was measured against (PX4's ``Timesync`` and MAVROS's ``sys_time`` pl
   exponential (Holt) smoother with a sigmoid gain schedule over a convergence window (they run
   10 Hz and 500 samples; gains raised here for 1 Hz), was tried first: with 40 ms of jitter
   and 30 % loss it erred by up to 178 ms and reset itself; the median fit stayed below 0.37 x
-  (jitter + 1 ms) in 360 synthetic runs (docs/link-aware.md, tests/link/test_link_timesync.py);
+  (jitter + 1 ms) in 360 synthetic runs (docs/link-aware.md), and within 1.2 x jitter x rate +
+  2 ms (worst 0.87 of it) in 30 000 drawn from 0-40 ms of exponential jitter, 0-40 % loss and
+  clock rates 1-4 (tests/link/test_link_timesync.py);
 * outliers on RTT: both anchors drop every sample with RTT above a *fixed* 10 ms, so over a
   radio (RTT 50-300 ms) they never converge.  Here a sample feeds the offset only if its RTT is
   within the ``gate_quantile`` of the recent RTTs plus ``gate_slack_s``: the exchanges that met
