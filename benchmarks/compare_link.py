@@ -45,7 +45,6 @@ import numpy as np
 
 TRACK_WITHIN_M = 0.10  # the issue's "track within 10 cm": rmse_ep_m at most this, m
 RADIO_SYSID = 51  # RADIO_STATUS comes from the companion's own radio (not over the air)
-CLIENT_IDS = (1, 191)  # the companion and the baseline both send as system 1, component 191
 
 
 def link_metrics(rep: dict[str, Any] | None) -> dict[str, Any]:
@@ -108,7 +107,7 @@ def share_in_track_window(tlog: Path, t0_s: float, t1_s: float, capacity_b_s: fl
                           duplex: str) -> dict[str, Any]:
     """Bytes each way in the client's tlog during [t0_s, t1_s] (autopilot time), per wall
     second of that window, and their share (:func:`share_of`); RADIO_STATUS left out."""
-    from compare import autopilot_clock  # benchmarks/ is the script's folder
+    from flight_files import CLIENT_IDS, autopilot_clock  # benchmarks/ is the script's folder
 
     scan, wall_us, veh_s = autopilot_clock(tlog)
     wall_s = wall_us / 1e6
