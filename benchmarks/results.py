@@ -54,6 +54,9 @@ BENCHMARKS = [
     ("Across a delay in process, and companion demo through each link profile: "
      "benchmarks/link_delay.py (issue 13)",
      ["benchmarks/link_delay.py"], ["--seeds", "0", "1"]),
+    ("The sik57600 profile's waits beside a model of SiK's TDM schedule (tdm.c): "
+     "benchmarks/sik_tdm_wait.py (issue 13)",
+     ["benchmarks/sik_tdm_wait.py"], []),
     ("Event-triggered companion vs position streaming on PX4 SITL over a SiK 57600 radio: "
      "compare.py --autopilot px4 --link sik57600 (issue 13)",
      ["benchmarks/compare.py", "--autopilot", "px4", "--link", "sik57600", "--duration", "20",
