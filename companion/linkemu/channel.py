@@ -24,6 +24,13 @@ What one datagram goes through, in order:
    mean burst length 1 / exit datagrams.
 4. **Delay**: delivered ``latency + U(0, jitter)`` after its air time ended, never before the
    datagram delivered before it in the same direction (in order, like a serial radio).
+
+With ``[link] air = "tdm"`` (half duplex only) step 2 is a SiK radio pair's schedule instead
+(companion/linkemu/tdm.py, after the firmware's tdm.c): a datagram reaches its radio over a
+UART at ``serial_bytes_s`` (in order), the radios take turns in windows, each air packet
+carries whole datagrams that fit what is left of the window, an idle radio yields its window;
+the far radio writes each datagram out over its UART, and step 4 adds ``latency + U(0,
+jitter)`` after that.  The round's phase is drawn once, from the uplink's generator.
 """
 
 from __future__ import annotations
@@ -34,6 +41,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from companion.linkemu.profile import DirectionProfile, LinkProfile
+from companion.linkemu.tdm import TdmSchedule, TdmTiming
 
 UPLINK, DOWNLINK = 0, 1
 DIRECTION_NAMES = ("uplink", "downlink")
@@ -94,6 +102,7 @@ class _Pending:
     u_burst_step: float
     u_burst_loss: float
     u_jitter: float
+    ready_s: float = 0.0  # when its last byte has reached its radio (TDM: over the UART)
 
 
 class LinkChannel:
@@ -130,6 +139,15 @@ class LinkChannel:
         self._t_s = 0.0
         rs = profile.radio_status
         self._status_next_s: float | None = rs.period_s if rs.enabled else None
+        self._tdm: TdmSchedule | None = None
+        if profile.link.air == "tdm":
+            timing = TdmTiming.from_air_rate(profile.link.tdm_air_rate_kbit_s,
+                                             profile.link.tdm_max_window_ms)
+            self._tdm = TdmSchedule(timing, float(rngs[UPLINK].uniform(0.0, timing.round_s)))
+            serial = profile.link.serial_bytes_s or cap
+            self._uart_s_per_byte = 1.0 / serial if serial > 0 else 0.0
+            self._uart_in_free = [0.0, 0.0]
+            self._uart_out_free = [0.0, 0.0]
 
     # ------------------------------------------------------------------ input
     def push(self, direction: int, data: bytes, t_s: float) -> None:
@@ -146,7 +164,12 @@ class LinkChannel:
             c.dropped["queue"] += 1
             c.dropped_bytes += size
             return
-        self._waiting[direction].append(_Pending(self._seq, t_s, data, *(float(x) for x in u)))
+        ready_s = t_s
+        if self._tdm is not None:  # its bytes cross the UART to the radio, one after another
+            ready_s = max(t_s, self._uart_in_free[direction]) + size * self._uart_s_per_byte
+            self._uart_in_free[direction] = ready_s
+        self._waiting[direction].append(
+            _Pending(self._seq, t_s, data, *(float(x) for x in u), ready_s=ready_s))
         self._seq += 1
         self._queued_bytes[direction] += size
         c.peak_queue_bytes = max(c.peak_queue_bytes, self._queued_bytes[direction])
@@ -194,12 +217,19 @@ class LinkChannel:
     def next_due_s(self) -> float | None:
         """The next time ``pop_due`` (or ``radio_status_due``) has something to do."""
         times = [out[0][0] for out in self._out if out]
-        start = self._next_start()
-        if start is not None:
+        if self._tdm is not None:
+            if any(self._waiting):
+                times.append(self._tdm.next_decision_s)
+        elif (start := self._next_start()) is not None:
             times.append(start[0])
         if self._status_next_s is not None:
             times.append(self._status_next_s)
         return min(times) if times else None
+
+    @property
+    def tdm_phase_s(self) -> float | None:
+        """With ``air = "tdm"``: when the companion's radio's first window opens (s), else None."""
+        return None if self._tdm is None else self._tdm.phase_s
 
     def queued_bytes(self, direction: int) -> int:
         """Bytes waiting or on air in ``direction`` (as of the last call)."""
@@ -241,7 +271,10 @@ class LinkChannel:
     def _advance(self, t_s: float) -> None:
         """Start every transmission that starts by ``t_s``; free the bytes that left."""
         self._t_s = t_s
-        while (nxt := self._next_start()) is not None and nxt[0] <= t_s:
+        if self._tdm is not None:
+            for start_s, end_s, d, n in self._tdm.advance(t_s, self._tdm_ready):
+                self._transmit_packet(start_s, end_s, d, n)
+        while self._tdm is None and (nxt := self._next_start()) is not None and nxt[0] <= t_s:
             self._transmit(*nxt)
         for d, on_air in enumerate(self._on_air):
             while on_air and on_air[0][0] <= t_s:
@@ -249,15 +282,44 @@ class LinkChannel:
                 self._queued_bytes[d] -= size
                 self.counts[d].air_s += air_s  # counted once sent: never more than elapsed
 
+    def _tdm_ready(self, d: int, t_s: float, room: int) -> tuple[list[int], bool]:
+        """What radio ``d`` holds at ``t_s`` that fits ``room`` bytes (TdmSchedule's question)."""
+        sizes: list[int] = []
+        total = 0
+        for p in self._waiting[d]:
+            if p.ready_s > t_s or total + len(p.data) > room:
+                break
+            sizes.append(len(p.data))
+            total += len(p.data)
+        w = self._waiting[d]
+        blocked = not sizes and bool(w) and w[0].ready_s <= t_s
+        return sizes, blocked
+
+    def _transmit_packet(self, start_s: float, end_s: float, d: int, n: int) -> None:
+        """One TDM air packet of ``n`` datagrams of direction ``d``; the far UART writes them out."""
+        packet = [self._waiting[d].popleft() for _ in range(n)]
+        total = sum(len(p.data) for p in packet)
+        for p in packet:
+            size = len(p.data)
+            air_s = (end_s - start_s) * size / total  # the packet's air time, shared by bytes
+            self._on_air[d].append((end_s, size, air_s))
+            out_s = max(self._uart_out_free[d], end_s) + size * self._uart_s_per_byte
+            if self._fate(p, d, end_s, out_s):  # a lost one never reaches the far UART
+                self._uart_out_free[d] = out_s
+
     def _transmit(self, start_s: float, d: int) -> None:
         p = self._waiting[d].popleft()
-        prof = self._dirs[d]
         size = len(p.data)
         air_s = size * self._s_per_byte
         end_s = start_s + air_s
         self._free_at[self._server(d)] = end_s
         self._last_served = d
         self._on_air[d].append((end_s, size, air_s))
+        self._fate(p, d, end_s, end_s)
+
+    def _fate(self, p: _Pending, d: int, end_s: float, out_s: float) -> bool:
+        """Loss, then delivery ``latency + U(0, jitter)`` after ``out_s``, in order; delivered?"""
+        prof = self._dirs[d]
         # Gilbert-Elliott: step the chain, then draw this datagram's fate in the new state
         if self._bad[d]:
             self._bad[d] = not p.u_burst_step < prof.burst_p_exit
@@ -269,11 +331,12 @@ class LinkChannel:
         elif p.u_burst_loss < (prof.burst_loss_bad if self._bad[d] else prof.burst_loss_good):
             cause = "burst"
         if cause is None:
-            t_due = max(end_s + prof.latency_s + p.u_jitter * prof.jitter_s, self._last_due[d])
+            t_due = max(out_s + prof.latency_s + p.u_jitter * prof.jitter_s, self._last_due[d])
             self._last_due[d] = t_due
         else:  # counted when its air time ends; never holds back a datagram behind it
             t_due = end_s
         self._out[d].append((t_due, p.seq, p.t_in_s, p.data, cause))
+        return cause is None
 
 
 def seeded_rngs(seed: int) -> tuple[np.random.Generator, np.random.Generator]:

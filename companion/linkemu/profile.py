@@ -4,7 +4,9 @@ A profile describes one emulated link between the companion and the autopilot (s
 companion/linkemu/channel.py for what each value does)::
 
     [link]          capacity_bytes_s, duplex ("full": one air time budget per direction;
-                    "half": both directions share one), description
+                    "half": both directions share one), description, air ("queue" or
+                    "tdm": SiK's TDM windows), tdm_air_rate_kbit_s, tdm_max_window_ms,
+                    serial_bytes_s
     [uplink]        companion -> autopilot: queue_bytes, latency_ms, jitter_ms, loss,
                     burst_p_enter, burst_p_exit, burst_loss_good, burst_loss_bad
     [downlink]      autopilot -> companion: the same keys
@@ -35,6 +37,14 @@ class LinkSection:
     # B/s: PX4's MAV_X_RATE on the port the radio hangs on; PX4 slows its streams to fit it
     # (Mavlink::update_rate_mult), and `companion demo --link` gives it to the mock; 0 = none
     autopilot_data_rate_bytes_s: float = _spec(nonneg=True, required=False, default=0.0)
+    # how air time is shared: "queue" (each datagram's air time by capacity_bytes_s, waiting
+    # latency + U(0, jitter)) or "tdm" (half duplex: a SiK radio pair's windows and yields,
+    # companion/linkemu/tdm.py after the firmware's tdm.c)
+    air: str = _spec(choices=("queue", "tdm"), required=False, default="queue")
+    tdm_air_rate_kbit_s: int = _spec(required=False, default=64)  # SiK's AIR_SPEED, kbit/s
+    tdm_max_window_ms: int = _spec(required=False, default=131)  # SiK's MAX_WINDOW, ms
+    # B/s of the UART between each radio and its host (TDM); 0 = capacity_bytes_s
+    serial_bytes_s: float = _spec(nonneg=True, required=False, default=0.0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -98,6 +108,18 @@ def profile_from_dict(data: dict[str, object], name: str, source: str = "<memory
         if key not in data:
             raise ConfigError(f"{source}: section '[{key}]' is missing")
     link = build_table(LinkSection, "link", data["link"], source)
+    if link.air == "tdm" and link.duplex != "half":
+        raise ConfigError(f"{source}: 'link.air' = \"tdm\" takes turns on one channel: "
+                          f"it needs 'link.duplex' = \"half\"")
+    if not 2 <= link.tdm_air_rate_kbit_s <= 250:
+        raise ConfigError(f"{source}: 'link.tdm_air_rate_kbit_s' must be 2..250 (SiK's "
+                          f"AIR_SPEED), got {link.tdm_air_rate_kbit_s}")
+    if not 10 <= link.tdm_max_window_ms <= 131:
+        raise ConfigError(f"{source}: 'link.tdm_max_window_ms' must be 10..131 (SiK's "
+                          f"MAX_WINDOW), got {link.tdm_max_window_ms}")
+    if link.air == "tdm" and (link.serial_bytes_s or link.capacity_bytes_s) <= 0:
+        raise ConfigError(f"{source}: 'link.air' = \"tdm\" needs a UART rate: "
+                          f"'link.serial_bytes_s' or 'link.capacity_bytes_s' > 0")
     dirs = {}
     for key in ("uplink", "downlink"):
         d = build_table(DirectionProfile, key, data[key], source)
