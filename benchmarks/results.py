@@ -54,7 +54,7 @@ BENCHMARKS = [
     ("Across a delay in process, and companion demo through each link profile: "
      "benchmarks/link_delay.py (issue 13)",
      ["benchmarks/link_delay.py"], ["--seeds", "0", "1"]),
-    ("The sik57600 profile's waits beside a model of SiK's TDM schedule (tdm.c): "
+    ("The sik57600 profile's drawn waits beside SiK's TDM schedule (tdm.c) in the emulator: "
      "benchmarks/sik_tdm_wait.py (issue 13)",
      ["benchmarks/sik_tdm_wait.py"], []),
     ("Event-triggered companion vs position streaming on PX4 SITL over a SiK 57600 radio: "

@@ -1,13 +1,14 @@
 """What a SiK radio's TDM makes a flight's datagrams wait, next to the sik57600 profile's draw.
 
-    python benchmarks/sik_tdm_wait.py [--seconds 60] [--seed 1] [--profiles sik57600,sik57600_tdm]
-                                      [--json]
+    python benchmarks/sik_tdm_wait.py [--seconds 60] [--seed 1] [--json]
+                                      [--profiles sik57600,sik57600_tdm,sik57600_tdm33]
 
 The sik57600 profile (configs/links/sik57600.toml) models the wait for air time as an
 independent U(0, 80 ms) per datagram, delivered in order.  A SiK radio schedules its air by a
 TDM round instead (ArduPilot/SiK, Firmware/radio/tdm.c); sik57600_tdm is the same radio with
 that schedule (``[link] air = "tdm"``, companion/linkemu/tdm.py: 113.4 ms windows per radio,
-a 235 ms round at AIR_SPEED 64, an idle radio yields its window).  One offered traffic goes
+a 235 ms round at AIR_SPEED 64, an idle radio yields its window), and sik57600_tdm33 the
+same with SiK's MAX_WINDOW lowered to 33 ms (a 74 ms round).  One offered traffic goes
 through ``companion.linkemu.channel.LinkChannel`` with each profile, exactly as ``companion
 link-emulator`` carries it, and each datagram's delay is read off the deliveries (measured on
 the emulator; the TDM schedule itself is a model of the firmware, not measured on a radio).
@@ -97,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--profiles", default="sik57600,sik57600_tdm")
+    ap.add_argument("--profiles", default="sik57600,sik57600_tdm,sik57600_tdm33")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     traffic = offered_traffic(args.seconds, np.random.default_rng(args.seed))
