@@ -23,16 +23,14 @@ from typing import Any
 
 import numpy as np
 
+from companion.flightlog.sidecar import Sidecar, read_sidecar, sidecar_path_for
 from companion.flightlog.tlog import (
     MSGID_SET_ATTITUDE_TARGET,
-    Sidecar,
     TlogScan,
     message_name,
-    read_sidecar,
     require_frames,
     resolve_tlog,
     scan_tlog,
-    sidecar_path_for,
 )
 
 SCHEMA = "companion.linkbudget/1"

@@ -46,16 +46,8 @@ from companion.flightlog.replay_verify import (
     verify,
     wire_setpoints,
 )
-from companion.flightlog.tlog import (
-    Sidecar,
-    TlogScan,
-    choose_tlog,
-    message_name,
-    read_sidecar,
-    require_frames,
-    scan_tlog,
-    sidecar_path_for,
-)
+from companion.flightlog.sidecar import Sidecar, read_sidecar, sidecar_path_for
+from companion.flightlog.tlog import TlogScan, choose_tlog, message_name, require_frames, scan_tlog
 from companion.io.url import OPTION_HELP, LinkUrl
 
 __all__ = [

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from companion.flightlog.tlog import Sidecar
+from companion.flightlog.sidecar import Sidecar
 from companion.frames import rotation_from_q_wxyz
 
 

@@ -25,15 +25,8 @@ from pathlib import Path
 from typing import Any
 
 from companion.flightlog.linkbudget import directions, setpoint_indices
-from companion.flightlog.tlog import (
-    Sidecar,
-    TlogScan,
-    decode_set_attitude_target,
-    read_sidecar,
-    resolve_tlog,
-    scan_tlog,
-    sidecar_path_for,
-)
+from companion.flightlog.sidecar import Sidecar, read_sidecar, sidecar_path_for
+from companion.flightlog.tlog import TlogScan, decode_set_attitude_target, resolve_tlog, scan_tlog
 
 
 @dataclass(frozen=True, slots=True)

@@ -62,7 +62,8 @@ def _base_config(args: argparse.Namespace) -> tuple[Config | None, str | None]:
     if args.target:
         return load_config(DEFAULT_BASE), "identify_base (shipped)"
     from companion.flight import load_recorded_flight
-    from companion.flightlog.tlog import resolve_tlog, sidecar_path_for
+    from companion.flightlog.sidecar import sidecar_path_for
+    from companion.flightlog.tlog import resolve_tlog
 
     side = sidecar_path_for(resolve_tlog(args.flight))
     if side is None:
