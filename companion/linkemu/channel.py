@@ -227,6 +227,11 @@ class LinkChannel:
         return min(times) if times else None
 
     @property
+    def tdm_timing(self) -> TdmTiming | None:
+        """With ``air = "tdm"``: the schedule's timing (tdm.c's tdm_init), else None."""
+        return None if self._tdm is None else self._tdm.timing
+
+    @property
     def tdm_phase_s(self) -> float | None:
         """With ``air = "tdm"``: when the companion's radio's first window opens (s), else None."""
         return None if self._tdm is None else self._tdm.phase_s

@@ -101,7 +101,10 @@ def channel_report(channel: RadioChannel, profile: LinkProfile, seed: int,
     rep: dict[str, Any] = {"profile": profile.name, "source": profile.source, "seed": seed,
                            "duration_s": round(duration_s, 3),
                            "capacity_bytes_s": profile.link.capacity_bytes_s,
-                           "duplex": profile.link.duplex}
+                           "duplex": profile.link.duplex, "air": profile.link.air}
+    if channel.core.tdm_timing is not None:  # SiK's TDM: its round and where it started
+        rep["tdm"] = {**channel.core.tdm_timing.as_dict(),
+                      "phase_ms": round(1000.0 * (channel.core.tdm_phase_s or 0.0), 3)}
     rep.update(channel.core.report())
     for name in ("uplink", "downlink"):  # what was offered, per second of the emulator's run
         rep[name]["offered_bytes_s"] = (round(rep[name]["received_bytes"] / duration_s, 1)
@@ -119,6 +122,10 @@ def format_report(rep: dict[str, Any]) -> str:
     """A few readable lines of :func:`emulator_report`."""
     lines = [f"link-emulator {rep['profile']} (seed {rep['seed']}, {rep['duration_s']:g} s, "
              f"{rep['duplex']} duplex, capacity {rep['capacity_bytes_s']:g} B/s)"]
+    if "tdm" in rep:
+        t = rep["tdm"]
+        lines.append(f"  SiK TDM: windows of {t['window_ms']:g} ms, {t['silence_ms']:g} ms of "
+                     f"silence, round {t['round_ms']:g} ms, {t['byte_us']:g} us per byte")
     for name in ("uplink", "downlink"):
         c = rep[name]
         drops = ", ".join(f"{k} {v}" for k, v in c["dropped"].items())

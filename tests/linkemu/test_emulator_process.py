@@ -116,3 +116,37 @@ def test_an_unresolvable_autopilot_host_is_one_line_and_rc_2() -> None:
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert "cannot resolve host 'nosuchhost.invalid'" in proc.stderr
+
+
+def test_sik57600_tdm_carries_in_order_on_its_schedule_and_reports_the_round() -> None:
+    """The TDM profile as a real process: 20 heartbeats a second for 2 s reach the autopilot in
+    order, each within a round and a packet of the emulator's schedule (its own times, not the
+    host's), and the report names the round."""
+    companion = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    autopilot = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    companion.bind(("127.0.0.1", 0))
+    autopilot.bind(("127.0.0.1", 0))
+    companion.settimeout(0.01)
+    autopilot.settimeout(0.01)
+    (ap_bind,) = free_udp_ports(1)
+    emu = start_emulator("sik57600_tdm", autopilot.getsockname()[1], ap_bind,
+                         companion.getsockname()[1], seed=2)
+    try:
+        mav_c = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+        mav_a = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+        autopilot.sendto(_heartbeat(mav_a, 0), ("127.0.0.1", ap_bind))
+        at_autopilot: list[object] = []
+        for n in range(40):
+            companion.sendto(_heartbeat(mav_c, n), ("127.0.0.1", emu.listen_port))
+            at_autopilot += _drain(autopilot, mav_a, time.monotonic() + 0.05)
+        at_autopilot += _drain(autopilot, mav_a, time.monotonic() + 1.0)
+    finally:
+        rep = emu.stop()
+        companion.close()
+        autopilot.close()
+    assert rep is not None and rep["air"] == "tdm"
+    assert rep["tdm"]["round_ms"] == pytest.approx(235.1) and 0 <= rep["tdm"]["phase_ms"] < 235.1
+    up = rep["uplink"]
+    seq = [m.custom_mode for m in at_autopilot if m.get_type() == "HEARTBEAT"]
+    assert seq == sorted(seq) and len(seq) == up["carried"] >= 35  # 1 % loss
+    assert up["max_delay_ms"] < 235.1 + 30.0
