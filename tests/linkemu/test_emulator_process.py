@@ -8,6 +8,7 @@ import socket
 import subprocess
 import sys
 import time
+from typing import Any
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
@@ -35,20 +36,26 @@ def _drain(sock: socket.socket, mav: mavlink.MAVLink, until_s: float) -> list[ob
     return msgs
 
 
+def _endpoints(profile: str, seed: int) -> tuple[socket.socket, socket.socket, int, Any]:
+    """A companion and an autopilot socket on loopback, and an emulator between them: (companion,
+    autopilot, the port the emulator listens on for the autopilot, the emulator)."""
+    companion = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    autopilot = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    for sock in (companion, autopilot):
+        sock.bind(("127.0.0.1", 0))
+        sock.settimeout(0.01)
+    (ap_bind,) = free_udp_ports(1)
+    emu = start_emulator(profile, autopilot.getsockname()[1], ap_bind,
+                         companion.getsockname()[1], seed=seed)
+    return companion, autopilot, ap_bind, emu
+
+
 def test_sik57600_queue_and_capacity_shape_a_flood() -> None:
     """The companion sends bursts of 120 heartbeats (21 B each) every ~0.1 s, far more than
     5760 B/s carries: the 2048 B queue takes what fits and tail-drops the rest; what the
     autopilot gets arrives in order, within the air time; RADIO_STATUS reports the queue
     filling; the report adds up."""
-    companion = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    autopilot = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    companion.bind(("127.0.0.1", 0))
-    autopilot.bind(("127.0.0.1", 0))
-    companion.settimeout(0.01)
-    autopilot.settimeout(0.01)
-    (ap_bind,) = free_udp_ports(1)
-    emu = start_emulator("sik57600", autopilot.getsockname()[1], ap_bind,
-                         companion.getsockname()[1], seed=4)
+    companion, autopilot, ap_bind, emu = _endpoints("sik57600", seed=4)
     try:
         mav_c = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
         mav_a = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
@@ -122,15 +129,7 @@ def test_sik57600_tdm_carries_in_order_on_its_schedule_and_reports_the_round() -
     """The TDM profile as a real process: 20 heartbeats a second for 2 s reach the autopilot in
     order, each within a round and a packet of the emulator's schedule (its own times, not the
     host's), and the report names the round."""
-    companion = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    autopilot = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    companion.bind(("127.0.0.1", 0))
-    autopilot.bind(("127.0.0.1", 0))
-    companion.settimeout(0.01)
-    autopilot.settimeout(0.01)
-    (ap_bind,) = free_udp_ports(1)
-    emu = start_emulator("sik57600_tdm", autopilot.getsockname()[1], ap_bind,
-                         companion.getsockname()[1], seed=2)
+    companion, autopilot, ap_bind, emu = _endpoints("sik57600_tdm", seed=2)
     try:
         mav_c = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
         mav_a = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
