@@ -103,6 +103,7 @@ class _Pending:
     u_burst_loss: float
     u_jitter: float
     ready_s: float = 0.0  # when its last byte has reached its radio (TDM: over the UART)
+    sent: int = 0  # TDM: bytes of it already on air (one larger than a packet goes in pieces)
 
 
 class LinkChannel:
@@ -287,28 +288,40 @@ class LinkChannel:
                 self._queued_bytes[d] -= size
                 self.counts[d].air_s += air_s  # counted once sent: never more than elapsed
 
-    def _tdm_ready(self, d: int, t_s: float, room: int) -> tuple[list[int], bool]:
-        """What radio ``d`` holds at ``t_s`` that fits ``room`` bytes (TdmSchedule's question)."""
-        sizes: list[int] = []
+    def _tdm_ready(self, d: int, t_s: float, room: int) -> tuple[int, bool]:
+        """Bytes of radio ``d``'s next air packet at ``t_s`` within ``room`` (TdmSchedule's
+        question): the whole datagrams that have reached it and fit, or a piece of one that no
+        packet could ever hold; and whether one had reached it but did not fit."""
+        assert self._tdm is not None
         total = 0
         for p in self._waiting[d]:
-            if p.ready_s > t_s or total + len(p.data) > room:
+            rest = len(p.data) - p.sent
+            if p.ready_s > t_s:
                 break
-            sizes.append(len(p.data))
-            total += len(p.data)
+            if total + rest <= room:
+                total += rest
+                continue
+            if total == 0 and rest > self._tdm.timing.max_payload:
+                total = room  # a piece of a datagram larger than any packet
+            break
         w = self._waiting[d]
-        blocked = not sizes and bool(w) and w[0].ready_s <= t_s
-        return sizes, blocked
+        return total, total == 0 and bool(w) and w[0].ready_s <= t_s
 
-    def _transmit_packet(self, start_s: float, end_s: float, d: int, n: int) -> None:
-        """One TDM air packet of ``n`` datagrams of direction ``d``; the far UART writes them out."""
-        packet = [self._waiting[d].popleft() for _ in range(n)]
-        total = sum(len(p.data) for p in packet)
-        for p in packet:
-            size = len(p.data)
-            air_s = (end_s - start_s) * size / total  # the packet's air time, shared by bytes
-            self._on_air[d].append((end_s, size, air_s))
-            out_s = max(self._uart_out_free[d], end_s) + size * self._uart_s_per_byte
+    def _transmit_packet(self, start_s: float, end_s: float, d: int, payload: int) -> None:
+        """One TDM air packet of ``payload`` bytes of direction ``d``, head first; each datagram
+        it completes leaves the far radio over its UART."""
+        left = payload
+        while left > 0:
+            p = self._waiting[d][0]
+            part = min(left, len(p.data) - p.sent)
+            air_s = (end_s - start_s) * part / payload  # the packet's air time, shared by bytes
+            self._on_air[d].append((end_s, part, air_s))
+            p.sent += part
+            left -= part
+            if p.sent < len(p.data):  # the rest goes in a later packet
+                break
+            self._waiting[d].popleft()
+            out_s = max(self._uart_out_free[d], end_s) + len(p.data) * self._uart_s_per_byte
             if self._fate(p, d, end_s, out_s):  # a lost one never reaches the far UART
                 self._uart_out_free[d] = out_s
 

@@ -8,12 +8,14 @@ Used by :class:`companion.linkemu.channel.LinkChannel` for a profile with ``[lin
   = 13 x ticks_per_byte + 13`` ticks on top of its bytes and its 4 B trailer; each radio owns a
   transmit window of ``3 x (packet_latency + 248 x ticks_per_byte)`` ticks (at most the
   MAX_WINDOW parameter: 131 ms by default, SiK's knob for lower latency), and ``2 x
-  packet_latency`` of silence separates the windows; no packet is larger than the window holds.  AIR_SPEED 64: 144 us per
-  byte, 2.08 ms, 113.4 ms windows, 4.16 ms silence, a 235 ms round.
+  packet_latency`` of silence separates the windows; no packet is larger than the window
+  holds.  AIR_SPEED 64: 144 us per byte, 2.08 ms, 113.4 ms windows, 4.16 ms silence, a 235 ms
+  round.
 * **Who sends** (``tdm_serial_loop``): a radio sends in its own window; after each air packet
   it waits ``packet_latency``.  A packet carries what has reached the radio over its UART and
   fits what is left of the window (``max_xmit``), at most 248 B; whole datagrams here (SiK's
-  MAVLink framing keeps frames whole).  A radio that may send and has nothing sends a
+  MAVLink framing keeps frames whole), except one larger than a packet can ever hold, which
+  goes in pieces (delivered with its last).  A radio that may send and has nothing sends a
   zero-length packet and gives up the rest of the window (``transmit_yield``); once the owner
   has yielded, the other radio may send in it (``bonus_transmit``) until it too has nothing.
   A yield is not taken back, so a window both radios were idle in stays silent to its end.
@@ -89,16 +91,16 @@ class TdmTiming:
                 "round_ms": round(1000.0 * self.round_s, 1)}
 
 
-# ready(side, t_s, room_bytes) -> (sizes of the datagrams that have reached the radio by t_s and
-# fit room_bytes together, head-first; whether a datagram had reached it but did not fit)
-ReadyFn = Callable[[int, float, int], tuple[list[int], bool]]
+# ready(side, t_s, room_bytes) -> (bytes of one air packet from what has reached the radio by
+# t_s, at most room_bytes (0: nothing); whether a datagram had reached it but did not fit)
+ReadyFn = Callable[[int, float, int], tuple[int, bool]]
 
 
 class TdmSchedule:
     """The air decisions of both radios, made in time order up to the caller's "now".
 
     :meth:`advance` takes the decisions due by ``t_s`` and returns the air packets started, as
-    ``(start_s, end_s, side, n_datagrams)``; it asks ``ready`` what each radio holds.  It must
+    ``(start_s, end_s, side, payload_bytes)``; it asks ``ready`` what each radio holds.  It must
     only be asked for times at which everything offered before them is known (the channel's
     pushes come in time order, and a datagram reaches a radio after its UART transfer).
     """
@@ -149,10 +151,10 @@ class TdmSchedule:
             if room < 1:
                 self._next_window()
                 continue
-            sizes, blocked = ready(side, self._t_s, min(room, tm.max_payload))
-            if sizes:
-                end = self._t_s + tm.packet_air_s(sum(sizes))
-                started.append((self._t_s, end, side, len(sizes)))
+            payload, blocked = ready(side, self._t_s, min(room, tm.max_payload))
+            if payload:
+                end = self._t_s + tm.packet_air_s(payload)
+                started.append((self._t_s, end, side, payload))
                 self._t_s = end + tm.packet_latency_s  # transmit_wait after a packet
             elif blocked:  # a datagram waits that does not fit what is left: next window
                 self._next_window()

@@ -36,6 +36,8 @@ def _run(ch: LinkChannel, pushes: list[tuple[float, int, bytes]]) -> dict[bytes,
     pending = sorted(pushes)
     while pending or ch.pending():
         nxt = ch.next_due_s()
+        if not pending and nxt is not None and nxt > 60.0:  # stuck: let the assertions say so
+            break
         if pending and (nxt is None or pending[0][0] <= nxt):
             t, d, data = pending.pop(0)
             ch.push(d, data, t)
@@ -148,3 +150,33 @@ def test_the_shipped_profile_and_its_checks() -> None:
     with pytest.raises(ConfigError, match="air"):
         profile_from_dict(plain, "x")
     assert replace(p.link, air="queue").air == "queue"
+
+
+def test_a_datagram_larger_than_any_packet_goes_in_pieces_and_arrives_whole() -> None:
+    ch = _channel()
+    w2 = _window_start(ch, 2)
+    big = b"b" * 280  # a MAVLink 2 frame's largest: more than the 248 B of one air packet
+    t_in = w2 - 280 / UART - 0.0005
+    got = _run(ch, [(t_in, UPLINK, big), (t_in + 0.0001, UPLINK, b"s" * 20)])
+    first_end = w2 + T.packet_air_s(248)
+    second_end = first_end + T.packet_latency_s + T.packet_air_s(32 + 20)
+    assert got[big] == pytest.approx(second_end + 280 / UART + 0.001)
+    assert got[b"s" * 20] == pytest.approx(second_end + 300 / UART + 0.001)  # behind it, in order
+    assert ch.counts[UPLINK].carried == 2 and ch.pending() == 0
+
+
+def test_a_datagram_that_fits_a_packet_but_not_the_window_s_tail_waits_for_the_next() -> None:
+    ch = _channel()
+    w2, w3 = _window_start(ch, 2), _window_start(ch, 3)
+    # three 240 B datagrams ready as the window opens: a packet each (39 ms with its gap); the
+    # third would end past the 113 ms window, so it goes when the idle vehicle's radio yields
+    msgs = [bytes([i]) * 240 for i in range(3)]
+    t_in = w2 - 3 * 240 / UART - 0.0005
+    got = _run(ch, [(t_in + 0.0001 * i, UPLINK, m) for i, m in enumerate(msgs)])
+    step = T.packet_air_s(240) + T.packet_latency_s
+    assert got[msgs[0]] == pytest.approx(w2 + T.packet_air_s(240) + 240 / UART + 0.001)
+    # the far UART needs 42 ms for 240 B, longer than a packet: the second waits behind the first
+    out_1 = max(w2 + step + T.packet_air_s(240), got[msgs[0]] - 0.001) + 240 / UART
+    assert got[msgs[1]] == pytest.approx(out_1 + 0.001)
+    assert got[msgs[2]] == pytest.approx(w3 + T.packet_air_s(0) + T.packet_air_s(240)
+                                         + 240 / UART + 0.001)
