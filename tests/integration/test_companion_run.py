@@ -134,9 +134,11 @@ def test_ctrl_c_in_flight_lands_and_waits_for_the_disarm(tmp_path: Path) -> None
         [sys.executable, "-m", "companion", "run", "--target",
          f"udpin:127.0.0.1:{mock.onboard_remote}", "--duration", "100", "--log", str(tmp_path),
          "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=str(ROOT))
+    seen: list[str] = []  # what it said before the interrupt, for the failure message
     try:
         assert proc.stderr is not None
         for line in proc.stderr:  # progress lines; interrupt once it is in the air
+            seen.append(line)
             if "take-off altitude reached" in line:
                 proc.send_signal(signal.SIGINT)
                 break
@@ -146,7 +148,8 @@ def test_ctrl_c_in_flight_lands_and_waits_for_the_disarm(tmp_path: Path) -> None
             proc.kill()
         mock.stop()
     summary = json.loads(out.strip().splitlines()[-1])
-    assert proc.returncode == 130, err[-2000:]  # interrupted: landed, but not the planned flight
+    said = "".join(seen[-20:]) + err[-2000:]
+    assert proc.returncode == 130, f"reason: {summary.get('reason')}\n{said}"  # interrupted: landed, but not the planned flight
     assert summary["landed"] is True and summary["offboard_failsafes"] == 0
     assert summary["interrupted"] is True
 
