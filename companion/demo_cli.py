@@ -95,7 +95,7 @@ def demo_flight_for_link(link: str | None, cfg: Config | None,
     from companion.linkemu.profile import load_profile
 
     profile = load_profile(link)
-    config_name, auto_message = link_flight_choice(link)
+    config_name, auto_message = flight_choice_for_capacity(profile.link.capacity_bytes_s)
     if cfg is None:
         cfg = load_config(resolve_config(config_name))
     if target_message == "auto":
@@ -111,7 +111,12 @@ def link_flight_choice(link: str) -> tuple[str, str]:
     FOLLOW_TARGET."""
     from companion.linkemu.profile import load_profile
 
-    narrow = 0 < load_profile(link).link.capacity_bytes_s < NARROW_LINK_BYTES_S
+    return flight_choice_for_capacity(load_profile(link).link.capacity_bytes_s)
+
+
+def flight_choice_for_capacity(capacity_bytes_s: float) -> tuple[str, str]:
+    """link_flight_choice for a profile already read: its capacity decides (0 = unlimited)."""
+    narrow = 0 < capacity_bytes_s < NARROW_LINK_BYTES_S
     return ((SIK_FLIGHT_CONFIG, "local_position_ned") if narrow
             else (RADIO_FLIGHT_CONFIG, "follow_target"))
 
