@@ -126,7 +126,7 @@ def downlink_plan(cfg: Config, signed: bool = False) -> DownlinkPlan | None:
     return plan_downlink(lk.capacity_bytes_s, lk.max_share, cfg.flight.state_stream_hz,
                          min_state_hz,
                          reserved_setpoints_hz(tr.transmit, tr.periodic_hz, lk.uplink_setpoints_hz),
-                         lk.timesync_period_s, lk.other_downlink_bytes_s, signed)
+                         lk.timesync_period_s, lk.other_downlink_bytes_s, signed, lk.echo_hz)
 
 
 def session_config(cfg: Config, plan: DownlinkPlan | None = None) -> SessionConfig:

@@ -126,7 +126,10 @@ class LinkConfig:
     other_downlink_bytes_s: float = _spec(nonneg=True, required=False, default=0.0)
     # one TIMESYNC exchange this often (0 = off), s
     timesync_period_s: float = _spec(nonneg=True, required=False, default=1.0)
-    # a setpoint whose ATTITUDE_TARGET echo is missing after RTT + 0.1 s + this is re-sent, s
+    # ATTITUDE_TARGET (the echo of each setpoint PX4 took) asked for at this rate with a capacity
+    # (without one PX4's onboard default, 10 Hz, streams), Hz: ~49 B per echo
+    echo_hz: float = _spec(positive=True, required=False, default=10.0)
+    # a setpoint whose ATTITUDE_TARGET echo is missing after RTT + 1 / echo_hz + this is re-sent, s
     resend_margin_s: float = _spec(nonneg=True, required=False, default=0.05)
     # resends per setpoint while the link is known to work (0 = never re-send), count
     resend_attempts: int = _spec(required=False, default=2)

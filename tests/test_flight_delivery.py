@@ -133,3 +133,25 @@ def test_core_resends_the_held_setpoint_when_its_echo_is_missing() -> None:
     assert resends[0].omega_frd_rad_s == last_new.omega_frd_rad_s
     assert resends[0].t_s - last_new.t_s >= 0.02 + ECHO_PERIOD_S + 0.05 - 1e-9
     assert s.core.summary()["resends"] >= 1
+
+
+def test_the_timeout_waits_one_echo_period_of_the_rate_asked_for() -> None:
+    g = DeliveryGuard(0.05, 2, 0.5, rtt_s=0.1, echo_period_s=0.2)
+    g.on_send(0.0, (0.1, 0.2, 0.3), False)
+    g.on_echo((0.1, 0.2, 0.3))
+    g.on_send(1.0, (0.4, 0.5, 0.6), False)
+    assert not g.due(1.0 + 0.1 + 0.2 + 0.04)  # a 10 Hz guard would resend here already
+    assert g.due(1.0 + 0.1 + 0.2 + 0.05)
+
+
+def test_the_echo_period_is_the_planned_rate_only_when_a_plan_asks_for_it() -> None:
+    from companion.config import load_config, replace_section
+    from companion.config_files import resolve_config
+    from companion.flight.delivery import echo_period_s
+
+    cfg = load_config(resolve_config("mock_case2"))
+    assert echo_period_s(cfg.link) == ECHO_PERIOD_S  # no capacity: PX4's own 10 Hz streams
+    five = replace_section(cfg, "link", echo_hz=5.0)
+    assert echo_period_s(five.link) == ECHO_PERIOD_S
+    planned = replace_section(five, "link", capacity_bytes_s=5760.0)
+    assert echo_period_s(planned.link) == pytest.approx(0.2)

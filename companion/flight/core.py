@@ -47,7 +47,7 @@ from companion.flight.approach import (
     ApproachState,
 )
 from companion.flight.commanding import CommandsMixin
-from companion.flight.delivery import DeliveryGuard
+from companion.flight.delivery import DeliveryGuard, echo_period_s
 from companion.flight.flying import FlyingMixin
 from companion.flight.gates import GatesMixin
 from companion.flight.inputs import (
@@ -165,7 +165,8 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin, GatesMixin):
         self._last_sent: tuple[Vec3, float] | None = None  # rates, thrust (N) of the last setpoint
         # ATTITUDE_TARGET echo -> cause "resend" (companion/flight/delivery.py)
         self.delivery = DeliveryGuard(cfg.link.resend_margin_s, cfg.link.resend_attempts,
-                                      cfg.trigger.max_silence_s)
+                                      cfg.trigger.max_silence_s,
+                                      echo_period_s=echo_period_s(cfg.link))
         self._t_armed_s: float | None = None
         self._t_track_s: float | None = None
         self._land_t_s: float | None = None

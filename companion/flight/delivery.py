@@ -4,7 +4,8 @@ PX4 streams ATTITUDE_TARGET on its onboard link (10 Hz) once a new body-rate set
 reached its rate controller, with the rates it took (its thrust and time_boot_ms belong to an
 older attitude setpoint, so only the rates are compared, as float32: what the wire carries).
 An echo that matches the last setpoint sent confirms it; none within ``rtt + echo period +
-margin`` (autopilot seconds, the RTT from TIMESYNC, companion/link/timesync.py) means the
+margin`` (autopilot seconds, the RTT from TIMESYNC, companion/link/timesync.py; the echo period
+is ``1 / [link] echo_hz`` when a downlink plan asked for that rate, else PX4's 0.1 s) means the
 setpoint or its echo was lost, and the held setpoint goes out again with cause ``resend``:
 
 * at most ``attempts`` resends per setpoint while a setpoint was confirmed within the last
@@ -30,13 +31,18 @@ from __future__ import annotations
 import math
 import struct
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-ECHO_PERIOD_S = 0.1  # ATTITUDE_TARGET period asked for (companion/link/downlink.py), s
+if TYPE_CHECKING:
+    from companion.config_flight import LinkConfig
+
+ECHO_PERIOD_S = 0.1  # ATTITUDE_TARGET period of PX4's onboard default (10 Hz), s
 OFFBOARD_LOSS_S = 1.0  # PX4's COM_OF_LOSS_T: OFFBOARD is left this long after the last arrival, s
 MISS_PROBABILITY = 1e-4  # eps: allowed chance that every attempt of one window is lost
 LOSS_GAIN = 0.05  # weight of one setpoint's outcome in the loss estimate
 MAX_ATTEMPTS_PER_WINDOW = 8
-# keep-alive attempts that cannot wait for an echo go out this far apart (one echo period), s
+# keep-alive attempts that cannot wait for an echo go out this far apart (PX4's default echo
+# period, whatever rate the echo was asked for: MAX_ATTEMPTS_PER_WINDOW of them fit in 1 s), s
 ATTEMPT_SPACING_S = 0.1
 
 
@@ -63,6 +69,7 @@ class DeliveryGuard:
     echoes_matched: int = 0
     loss: float = 0.02  # estimated chance that a setpoint or its echo is lost
     _resolved: bool = True  # the current setpoint's outcome is in ``loss`` already
+    echo_period_s: float = ECHO_PERIOD_S  # ATTITUDE_TARGET's period ([link] echo_hz), s
 
     def on_send(self, t_s: float, omega_frd_rad_s: tuple[float, float, float],
                 resend: bool) -> None:
@@ -86,7 +93,7 @@ class DeliveryGuard:
                 self.loss *= 1.0 - LOSS_GAIN
 
     def timeout_s(self) -> float:
-        return self.rtt_s + ECHO_PERIOD_S + self.margin_s
+        return self.rtt_s + self.echo_period_s + self.margin_s
 
     def keepalive_due(self, t_s: float) -> bool:
         """True when a fresh setpoint must go out now to arrive before COM_OF_LOSS_T runs out."""
@@ -113,3 +120,9 @@ class DeliveryGuard:
 
     def resent(self) -> None:
         self.resends += 1
+
+
+def echo_period_s(link: LinkConfig) -> float:
+    """ATTITUDE_TARGET's period in flight: what the downlink plan asks for (``1 / echo_hz``) when
+    the link's capacity is known, else PX4's onboard default (the plan is made only then)."""
+    return 1.0 / link.echo_hz if link.capacity_bytes_s > 0 else ECHO_PERIOD_S

@@ -32,12 +32,11 @@ from companion.link.session_config import DEFAULT_STREAMS_OFF
 
 FRAME_OVERHEAD_B = 12  # MAVLink 2: 10 header + 2 CRC, unsigned
 SIGNATURE_B = 13  # MAVLink 2 signature block when signed
-ECHO_HZ = 10.0  # ATTITUDE_TARGET: PX4's onboard default, what companion/flight/delivery.py assumes
-STATUS_HZ = {  # streams the flight reads besides the state, Hz
+ECHO_HZ = 10.0  # ATTITUDE_TARGET: PX4's onboard default ([link] echo_hz may ask for less)
+STATUS_HZ = {  # streams the flight reads besides the state and the echo, Hz
     d.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,  # landed state
     d.MAVLINK_MSG_ID_HOME_POSITION: 0.2,  # home / origin: target reports in WGS-84 -> local NED
     d.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN: 0.2,
-    d.MAVLINK_MSG_ID_ATTITUDE_TARGET: ECHO_HZ,  # the setpoint PX4 flies (resend)
 }
 STATE_STREAMS = (d.MAVLINK_MSG_ID_LOCAL_POSITION_NED, d.MAVLINK_MSG_ID_ATTITUDE_QUATERNION)
 
@@ -87,13 +86,17 @@ class DownlinkPlan:
 
 def plan_downlink(capacity_bytes_s: float, max_share: float, state_stream_hz: float,
                   min_state_hz: float, uplink_setpoints_hz: float, timesync_period_s: float,
-                  other_downlink_bytes_s: float = 0.0, signed: bool = False) -> DownlinkPlan:
-    """The plan for a link of ``capacity_bytes_s`` (> 0) of which ``max_share`` may be used.
+                  other_downlink_bytes_s: float = 0.0, signed: bool = False,
+                  echo_hz: float = ECHO_HZ) -> DownlinkPlan:
+    """The plan for a link of ``capacity_bytes_s`` (> 0) of which ``max_share`` may be used,
+    ATTITUDE_TARGET (the setpoint echo, companion/flight/delivery.py) at ``echo_hz``.
 
     Raises LinkBudgetError when even ``min_state_hz`` does not fit.
     """
-    if not capacity_bytes_s > 0 or not 0 < max_share <= 1:
-        raise ValueError("plan_downlink needs capacity_bytes_s > 0 and max_share in (0, 1]")
+    if not capacity_bytes_s > 0 or not 0 < max_share <= 1 or not echo_hz > 0:
+        raise ValueError("plan_downlink needs capacity_bytes_s > 0, max_share in (0, 1] "
+                         "and echo_hz > 0")
+    status_hz = {**STATUS_HZ, d.MAVLINK_MSG_ID_ATTITUDE_TARGET: echo_hz}
 
     def fb(msgid: int) -> int:
         return frame_bytes(msgid, signed)
@@ -104,7 +107,7 @@ def plan_downlink(capacity_bytes_s: float, max_share: float, state_stream_hz: fl
         + uplink_setpoints_hz * fb(d.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET)
     # PX4's TIMESYNC answer carries two more bytes (target_system/component) than this dialect
     fixed_down = fb(hb) + ts_hz * (fb(d.MAVLINK_MSG_ID_TIMESYNC) + 2) + other_downlink_bytes_s \
-        + sum(hz * fb(m) for m, hz in STATUS_HZ.items())
+        + sum(hz * fb(m) for m, hz in status_hz.items())
     per_state = sum(fb(m) for m in STATE_STREAMS)
     budget = capacity_bytes_s * max_share
     room_hz = (budget - uplink - fixed_down) / per_state
@@ -119,7 +122,7 @@ def plan_downlink(capacity_bytes_s: float, max_share: float, state_stream_hz: fl
         state_hz = 1e6 / math.ceil(1e6 / state_hz)
     state_us = round(1e6 / state_hz)
     streams = tuple((m, state_us) for m in STATE_STREAMS) + tuple(
-        (m, round(1e6 / hz)) for m, hz in STATUS_HZ.items())
+        (m, round(1e6 / hz)) for m, hz in status_hz.items())
     wanted = {m for m, _ in streams}
     off = tuple(dict.fromkeys(m for m in (*DEFAULT_STREAMS_OFF, *EXTRA_STREAMS_OFF)
                               if m not in wanted))

@@ -80,3 +80,20 @@ def test_the_run_uses_the_plan_and_refuses_a_link_too_narrow_in_one_line(tmp_pat
     with pytest.raises(RunError, match="link budget too small") as e:
         run_flight(req)
     assert "\n" not in str(e.value)
+
+
+def test_a_slower_echo_is_asked_for_and_its_bytes_go_to_the_state() -> None:
+    ten = plan_downlink(5760, 0.6, 50.0, 10.0, 12.0, 0.25, 800.0)
+    five = plan_downlink(5760, 0.6, 50.0, 10.0, 12.0, 0.25, 800.0, echo_hz=5.0)
+    assert dict(ten.streams_us)[d.MAVLINK_MSG_ID_ATTITUDE_TARGET] == 100_000
+    assert dict(five.streams_us)[d.MAVLINK_MSG_ID_ATTITUDE_TARGET] == 200_000
+    echo_b = frame_bytes(d.MAVLINK_MSG_ID_ATTITUDE_TARGET)
+    per_state = frame_bytes(LPN) + frame_bytes(AQ)
+    # 5 echoes of 49 B a second freed: ~2.45 more state pairs of 100 B (rounded to whole us)
+    assert five.state_hz - ten.state_hz == pytest.approx(5 * echo_b / per_state, abs=0.05)
+    assert five.uplink_bytes_s + five.downlink_bytes_s <= 0.6 * 5760 + 1e-6
+
+
+def test_echo_hz_must_be_positive() -> None:
+    with pytest.raises(ValueError, match="echo_hz"):
+        plan_downlink(5760, 0.6, 50.0, 10.0, 12.0, 0.25, echo_hz=0.0)
