@@ -99,7 +99,9 @@ def test_hundred_thousand_mutated_datagrams_at_the_companion_port_while_flying(
     datagrams = _flood(seed=7)
     expected = expected_counters(datagrams)
     assert expected.get("foreign_follow_target", 0) > 0 and expected.get("non_finite", 0) > 0
-    mock = start_mock("--speed", "2", "--seed", "3", "--target-rate", "20")
+    # vehicle time = wall time: the flood saturates the companion's core, and at --speed 2 each of
+    # its stalls is twice as long for the vehicle (one CI run tripped the supervisor that way)
+    mock = start_mock("--speed", "1", "--seed", "3", "--target-rate", "20")
     listen = mock.onboard_remote
     env = dict(os.environ, PYTHONPATH=str(ROOT), MAVLINK20="1")
     proc = subprocess.Popen(
