@@ -127,7 +127,7 @@ def test_no_autopilot_within_the_timeout_is_a_one_line_error(tmp_path: Path) -> 
 def test_ctrl_c_in_flight_lands_and_waits_for_the_disarm(tmp_path: Path) -> None:
     import signal
 
-    mock = start_mock("--speed", "5", "--seed", "2")
+    mock = start_mock("--speed", "2", "--seed", "2")
     env = dict(os.environ)
     env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
     proc = subprocess.Popen(
