@@ -177,9 +177,14 @@ def truth_metrics(sidecar: Path, truth: Path, settle_s: float,
     """Tracking error against the mock's ground truth: the true vehicle against the true,
     noise-free target (+ offset), over the same window as ``rmse_ep_m`` (tracking, after
     ``settle_s``).  ``rmse_ep_m`` is against the reference the companion used (conditioned
-    reports); this is what the user actually got, and what ``companion simulate`` reports."""
+    reports); this is what the user actually got, and what ``companion simulate`` reports.
+    ``rmse_true_ref_m`` / ``rmse_true_follow_m`` split it: the reference against the true
+    target, the true vehicle against the reference (companion.flightlog.reference_split)."""
     import json
     import math
+
+    from companion.flightlog.reference_split import NONE as NO_SPLIT
+    from companion.flightlog.reference_split import reference_split
 
     track_t = []
     try:
@@ -187,9 +192,9 @@ def truth_metrics(sidecar: Path, truth: Path, settle_s: float,
             if '"phase":"track"' in line:
                 track_t.append(json.loads(line)["signals"]["t_s"])
     except (OSError, ValueError, KeyError):
-        return {"rmse_true_ep_m": None, "max_true_ep_m": None}
+        return {"rmse_true_ep_m": None, "max_true_ep_m": None, **NO_SPLIT}
     if not track_t:
-        return {"rmse_true_ep_m": None, "max_true_ep_m": None}
+        return {"rmse_true_ep_m": None, "max_true_ep_m": None, **NO_SPLIT}
     t0, t1 = track_t[0] + settle_s, track_t[-1]
     sq, mx, n = 0.0, 0.0, 0
     try:
@@ -208,5 +213,6 @@ def truth_metrics(sidecar: Path, truth: Path, settle_s: float,
             mx = max(mx, en)
             n += 1
     except OSError:
-        return {"rmse_true_ep_m": None, "max_true_ep_m": None}
-    return {"rmse_true_ep_m": math.sqrt(sq / n) if n else None, "max_true_ep_m": mx if n else None}
+        return {"rmse_true_ep_m": None, "max_true_ep_m": None, **NO_SPLIT}
+    return {"rmse_true_ep_m": math.sqrt(sq / n) if n else None, "max_true_ep_m": mx if n else None,
+            **reference_split(sidecar, truth, settle_s, offset_ned_m)}

@@ -13,6 +13,8 @@ FLIGHT_FIGURES = (
     ("reason", "how it ended"),
     ("rmse_true_ep_m", "error vs true target, RMS, m"),
     ("max_true_ep_m", "error vs true target, max, m"),
+    ("rmse_true_ref_m", "of it: reference vs true target, RMS, m"),
+    ("rmse_true_follow_m", "of it: true vehicle vs reference, RMS, m"),
     ("rmse_ep_m", "error vs filtered reference, RMS, m"),
     ("max_ep_m", "error vs filtered reference, max, m"),
     ("tracking_s", "tracking time (autopilot), s"),
@@ -35,6 +37,9 @@ FLIGHT_FIGURES = (
 )
 
 
+TRUTH_KEYS = ("rmse_true_ep_m", "max_true_ep_m", "rmse_true_ref_m", "rmse_true_follow_m")
+
+
 def flight_rows(summary: dict[str, Any]) -> list[tuple[str, str, str]]:
     """(figure, value, JSON key) for the table of run / demo.
 
@@ -46,7 +51,7 @@ def flight_rows(summary: dict[str, Any]) -> list[tuple[str, str, str]]:
         if key not in summary:
             continue
         value = summary[key]
-        if value is None and key in ("rmse_true_ep_m", "max_true_ep_m"):
+        if value is None and key in TRUTH_KEYS:
             continue
         if isinstance(value, float):
             value = f"{value:.6g}"
