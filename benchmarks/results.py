@@ -54,6 +54,10 @@ BENCHMARKS = [
     ("Across a delay in process, and companion demo through each link profile: "
      "benchmarks/link_delay.py (issue 13)",
      ["benchmarks/link_delay.py"], ["--seeds", "0", "1"]),
+    ("Where the tracking error goes through sik57600, one link property at a time: "
+     "benchmarks/link_error_budget.py (issue 13)",
+     ["benchmarks/link_error_budget.py", "--seeds", "1", "2", "3", "4", "5", "6"],
+     ["--seeds", "1", "2"]),
     ("The sik57600 profile's drawn waits beside SiK's TDM schedule (tdm.c) in the emulator: "
      "benchmarks/sik_tdm_wait.py (issue 13)",
      ["benchmarks/sik_tdm_wait.py"], []),

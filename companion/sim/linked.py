@@ -72,7 +72,8 @@ def fly_linked(link: str, *, cfg: Config | None = None, duration_s: float = 20.0
                log_dir: Path, stem: str = "linked", mock_config: Path | None = None,
                target_message: str = "auto", step_s: float = 0.001,
                max_virtual_s: float | None = None,
-               trace: list[tuple[int, float, float, bytes]] | None = None
+               trace: list[tuple[int, float, float, bytes]] | None = None,
+               target_noise_m: float = TARGET_NOISE_M, disturbance: bool | None = None,
                ) -> tuple[dict[str, Any], bool]:
     """Fly ``companion demo --link LINK`` (same configs, same seed) in virtual time.
 
@@ -80,14 +81,18 @@ def fly_linked(link: str, *, cfg: Config | None = None, duration_s: float = 20.0
     ``rmse_true_ep_m``, ``landed``, ``offboard_failsafes``, ``link_share``, the byte rates,
     ``link_delay_ms``, ``rtt_ms`` ... and ``link_emulator`` (the channel's counts).
     ``trace``, when given, receives (direction, sent s, delivered s, datagram) of every
-    datagram the radio delivered (mock time).
+    datagram the radio delivered (mock time).  ``target_noise_m`` (the target's report noise,
+    std per axis) and ``disturbance`` (the mock's (41) on / off; None: as its config says) are
+    the demo's unless given: the error budget (benchmarks/link_error_budget.py) turns them off.
     """
     cfg, target_message = demo_flight_for_link(link, cfg, target_message)
     assert cfg is not None
     profile = load_profile(link)
     mock_args = ["--seed", str(seed), "--target-rate", f"{TARGET_RATE_HZ:g}",
-                 "--target-noise", f"{TARGET_NOISE_M:g}", "--target-message", target_message,
+                 "--target-noise", f"{target_noise_m:g}", "--target-message", target_message,
                  *mock_data_rate_args(link)]
+    if disturbance is not None:
+        mock_args.append("--disturbance" if disturbance else "--no-disturbance")
     base = load_mock_config(mock_config) if mock_config is not None else default_config()
     mcfg = apply_flags(base, build_parser().parse_args(mock_args))
     ap = Autopilot(mcfg)
