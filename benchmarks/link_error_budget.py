@@ -7,7 +7,8 @@ One flight config (the one ``companion demo --link PROFILE`` flies without ``--c
 flown in virtual time (companion/sim/linked.py: the mock, the emulated radio and the companion
 in one process, the demo's bytes and code) through a ladder of links built from the profile:
 
-  ideal     no delay, no jitter, no loss, no capacity limit (the plan's state at its ceiling)
+  ideal     no delay, no jitter, no loss, no capacity limit (the plan's state at its ceiling;
+            a config's own [link] capacity_bytes_s is widened too on these four rows)
   delay     + the profile's mean one-way delay, fixed (latency + jitter / 2 each way)
   jitter    + its jitter instead (latency + U(0, jitter), in order, as the profile draws it)
   loss      + its random and burst loss
@@ -112,14 +113,17 @@ def write_variant(base_path: Path, row: str, tables: dict[str, dict[str, Any]],
 
 def _fly(job: dict[str, Any]) -> dict[str, Any]:
     """One virtual flight (in a worker process); the figures the table needs."""
-    from companion.config import load_config
+    from companion.config import load_config, replace_section
     from companion.demo import TARGET_NOISE_M
     from companion.sim.linked import fly_linked
 
     cfg = load_config(Path(job["config"]))
+    if job["wide"] and cfg.link.capacity_bytes_s > 0:  # a config's own capacity (a real radio's)
+        cfg = replace_section(cfg, "link", capacity_bytes_s=WIDE_BYTES_S)
     summary, ok = fly_linked(
         job["link"], cfg=cfg, duration_s=job["duration_s"], seed=job["seed"],
         log_dir=Path(job["log_dir"]), stem="budget", target_message=job["target_message"],
+        mock_config=Path(job["mock_config"]) if job["mock_config"] else None,
         target_noise_m=0.0 if job["noise_free"] else TARGET_NOISE_M,
         disturbance=False if job["no_disturbance"] else None)
     plan = summary.get("downlink_plan") or {}
@@ -177,8 +181,9 @@ def _fmt(v: float | None, spec: str) -> str:
 
 
 def print_table(profile: str, config: str, seeds: list[int], duration_s: float,
-                lines: list[dict[str, Any]]) -> None:
-    print(f"profile {profile}, flight config {config}, seeds {' '.join(map(str, seeds))}, "
+                lines: list[dict[str, Any]], mock: str | None = None) -> None:
+    mock_text = f", mock {mock}" if mock else ""
+    print(f"profile {profile}, flight config {config}{mock_text}, seeds {' '.join(map(str, seeds))}, "
           f"{duration_s:g} s of tracking, virtual time; medians over the landed flights")
     print()
     print("| row | link | landed | rmse_true m [min-max] | reference m | following m "
@@ -216,6 +221,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--profile", default="sik57600", help="link profile (name or path)")
     ap.add_argument("--config", help="flight config (default: what companion demo --link flies)")
+    ap.add_argument("--mock-config", help="the mock's vehicle (default configs/mock.toml; "
+                    "configs/mock_px4sih.toml answers like PX4 SIH)")
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4])
     ap.add_argument("--duration", type=float, default=15.0, help="tracking time per flight, s")
     ap.add_argument("--jobs", type=int, default=2, help="flights at once (processes)")
@@ -242,7 +249,11 @@ def main(argv: list[str] | None = None) -> int:
     config = Path(args.config) if args.config else Path(resolve_config(config_name))
     try:
         load_config(config)  # a bad config: one line here, not a traceback from each worker
-    except (ConfigError, OSError) as exc:
+        if args.mock_config:
+            from sitl_mock.config import load_config as load_mock_config
+
+            load_mock_config(Path(args.mock_config))
+    except (ConfigError, OSError, ValueError) as exc:
         print(f"link_error_budget: {exc}", file=sys.stderr)
         return 2
     with tempfile.TemporaryDirectory(prefix="budget-") as tmp:
@@ -256,6 +267,7 @@ def main(argv: list[str] | None = None) -> int:
             for seed in args.seeds:
                 jobs.append({"row": row, "seed": seed, "link": link, "config": str(config),
                              "duration_s": args.duration, "target_message": target_message,
+                             "mock_config": args.mock_config, "wide": tables is not None,
                              "log_dir": str(folder / row / str(seed)),
                              "noise_free": row in ("no_noise", "neither"),
                              "no_disturbance": row in ("no_dist", "neither")})
@@ -266,14 +278,15 @@ def main(argv: list[str] | None = None) -> int:
             flights = [_fly(j) for j in jobs]
     lines = summarise(flights, args.rows)
     if args.json:
-        print(json.dumps({"profile": profile.name, "config": str(config), "seeds": args.seeds,
+        print(json.dumps({"profile": profile.name, "config": str(config),
+                          "mock_config": args.mock_config, "seeds": args.seeds,
                           "duration_s": args.duration, "rows": lines, "flights": flights}))
     else:
         try:
             shown = config.relative_to(ROOT)
         except ValueError:
             shown = config
-        print_table(profile.name, str(shown), args.seeds, args.duration, lines)
+        print_table(profile.name, str(shown), args.seeds, args.duration, lines, args.mock_config)
     return 0
 
 

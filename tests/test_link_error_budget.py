@@ -50,6 +50,9 @@ def test_a_tdm_profile_and_a_bad_config_are_refused_in_one_line(
     assert main(["--rows", "ideal", "--seeds", "1", "--config", str(bad)]) == 2
     err = capsys.readouterr().err
     assert "bridge_hz" in err and "Traceback" not in err
+    assert main(["--rows", "ideal", "--seeds", "1", "--mock-config",
+                 str(tmp_path / "no_such_mock.toml")]) == 2
+    assert "no_such_mock" in capsys.readouterr().err
 
 
 @pytest.mark.slow
@@ -69,3 +72,16 @@ def test_the_first_two_rungs_fly_with_the_delays_they_say(
     for key in ("uplink_mean_delay_ms", "downlink_mean_delay_ms"):
         assert 50.0 <= rows["delay"][key] < 53.0
     assert (tmp_path / "ideal" / "1" / "budget.truth.jsonl").exists()
+
+
+@pytest.mark.slow
+def test_a_config_s_own_capacity_is_widened_only_on_the_wide_rungs(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    own = tmp_path / "own_capacity.toml"  # as configs/px4_sitl_sik.toml states its radio
+    own.write_text(f'extends = "{ROOT / "configs" / "mock_case2_sik.toml"}"\n'
+                   "[link]\ncapacity_bytes_s = 5760.0\n", encoding="utf-8")
+    assert main(["--rows", "ideal", "profile", "--seeds", "2", "--duration", "6", "--jobs", "2",
+                 "--config", str(own), "--json"]) == 0
+    rows = {r["row"]: r for r in json.loads(capsys.readouterr().out.strip().splitlines()[-1])["rows"]}
+    assert rows["ideal"]["state_hz"] > 50.0 and rows["ideal"]["link_share"] < 0.05
+    assert rows["profile"]["state_hz"] < 30.0 and rows["profile"]["link_share"] > 0.3  # 5760 B/s
