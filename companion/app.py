@@ -115,7 +115,7 @@ def downlink_plan(cfg: Config, signed: bool = False) -> DownlinkPlan | None:
 
     Raises LinkBudgetError (a ValueError, one line) when the flight cannot fit at all."""
     lk = cfg.link
-    if not lk.capacity_bytes_s > 0:
+    if not lk.plans_downlink:
         return None
     tr = cfg.trigger
     bridged = cfg.predictor.kind != "none" and cfg.predictor.bridge_hz > 0.0

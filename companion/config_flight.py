@@ -133,3 +133,9 @@ class LinkConfig:
     resend_margin_s: float = _spec(nonneg=True, required=False, default=0.05)
     # resends per setpoint while the link is known to work (0 = never re-send), count
     resend_attempts: int = _spec(required=False, default=2)
+
+    @property
+    def plans_downlink(self) -> bool:
+        """A downlink plan is made (companion.app.downlink_plan) only for a known capacity; the
+        echo's period and the plan's streams follow from it then, PX4's defaults otherwise."""
+        return self.capacity_bytes_s > 0

@@ -125,4 +125,4 @@ class DeliveryGuard:
 def echo_period_s(link: LinkConfig) -> float:
     """ATTITUDE_TARGET's period in flight: what the downlink plan asks for (``1 / echo_hz``) when
     the link's capacity is known, else PX4's onboard default (the plan is made only then)."""
-    return 1.0 / link.echo_hz if link.capacity_bytes_s > 0 else ECHO_PERIOD_S
+    return 1.0 / link.echo_hz if link.plans_downlink else ECHO_PERIOD_S
