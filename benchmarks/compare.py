@@ -56,7 +56,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 import time
@@ -73,6 +72,7 @@ BENCH = Path(__file__).resolve().parent
 if str(BENCH) not in sys.path:
     sys.path.insert(0, str(BENCH))
 
+from compare_table import add_ratios, print_table  # noqa: E402 - benchmarks/ on sys.path
 from flight_files import (  # noqa: E402 - benchmarks/ on sys.path (above)
     LINK_57600_B_S,
     SETPOINT_MSGIDS,
@@ -287,82 +287,6 @@ def run_method(m: Method, base: Config, duration_s: float, speed: float, seed: i
     return row
 
 
-def _ratio(a: Any, b: Any) -> float | None:
-    if isinstance(a, (int, float)) and isinstance(b, (int, float)) and b and math.isfinite(a / b):
-        return float(a / b)
-    return None
-
-
-def add_ratios(results: dict[str, dict[str, Any]]) -> dict[str, Any]:
-    """Per method, bytes/s and RMSE over position_20's; and the issue's headline figures."""
-    base = results.get(BASELINE, {})
-    for row in results.values():
-        row["bytes_per_s_ratio_vs_position_20"] = _ratio(row.get("bytes_per_s"), base.get("bytes_per_s"))
-        row["rmse_ratio_vs_position_20"] = _ratio(row.get("rmse_ep_m"), base.get("rmse_ep_m"))
-    ev = results.get("event", {})
-    p250 = results.get("periodic_250", {})
-    head: dict[str, Any] = {
-        "position_20_bytes_over_event": _ratio(base.get("bytes_per_s"), ev.get("bytes_per_s")),
-        "periodic_250_bytes_over_event": _ratio(p250.get("bytes_per_s"), ev.get("bytes_per_s")),
-        "event_rmse_over_position_20": _ratio(ev.get("rmse_ep_m"), base.get("rmse_ep_m")),
-    }
-    checks = {}
-    if head["position_20_bytes_over_event"] is not None:
-        checks["event_4x_fewer_bytes_than_position_20"] = head["position_20_bytes_over_event"] >= 4.0
-    if head["periodic_250_bytes_over_event"] is not None:
-        checks["event_10x_fewer_bytes_than_periodic_250"] = head["periodic_250_bytes_over_event"] >= 10.0
-    if head["event_rmse_over_position_20"] is not None:
-        checks["event_rmse_no_worse_than_position_20"] = head["event_rmse_over_position_20"] <= 1.0
-    head["done_when"] = checks
-    return head
-
-
-def _fmt(x: Any, spec: str) -> str:
-    return format(x, spec) if isinstance(x, (int, float)) and not isinstance(x, bool) else "-"
-
-
-def print_table(results: dict[str, dict[str, Any]], head: dict[str, Any], args: Any) -> None:
-    import compare_link
-    from rich.console import Console
-    from rich.table import Table
-
-    over = f" through link-emulator --profile {args.link}" if args.link else ""
-    t = Table(title=f"Case 2 against sitl_mock{over}: --duration {args.duration:g} --speed "
-                    f"{args.speed:g} --seed {args.seed} (target 20 Hz, 5 mm noise; metrics vs the "
-                    f"true target, tracking start + {SETTLE_S:g} s .. end)")
-    cols = ["method", "ok", "rmse_ep_m", "max_ep_m", "setpoints/s", "setpoint B/s",
-            "uplink B/s", "share 57600", "B/s vs pos_20", "RMSE vs pos_20", "speed"]
-    if args.link:
-        cols += compare_link.table_columns()
-    for col in cols:
-        t.add_column(col, justify="left" if col == "method" else "right")
-    for name, r in results.items():
-        share = r.get("share_57600")
-        extra = compare_link.table_cells(r) if args.link else []
-        t.add_row(name, "yes" if r.get("ok") else "NO", _fmt(r.get("rmse_ep_m"), ".4f"),
-                  _fmt(r.get("max_ep_m"), ".4f"), _fmt(r.get("setpoints_per_s"), ".1f"),
-                  _fmt(r.get("bytes_per_s"), ".0f"), _fmt(r.get("uplink_bytes_per_s"), ".0f"),
-                  _fmt(share * 100 if isinstance(share, float) else None, ".1f") + " %",
-                  _fmt(r.get("bytes_per_s_ratio_vs_position_20"), ".3f"),
-                  _fmt(r.get("rmse_ratio_vs_position_20"), ".3f"),
-                  _fmt(r.get("speed_measured"), ".2f"), *extra)
-    con = Console(width=240 if args.link else 200)
-    con.print(t)
-    for name, r in results.items():
-        if not r.get("ok"):
-            con.print(f"[bold]{name}[/]: {r.get('reason')}")
-    con.print("headline: position_20 B/s / event B/s = "
-              f"{_fmt(head['position_20_bytes_over_event'], '.2f')}; periodic_250 B/s / event B/s = "
-              f"{_fmt(head['periodic_250_bytes_over_event'], '.2f')}; event RMSE / position_20 RMSE = "
-              f"{_fmt(head['event_rmse_over_position_20'], '.3f')}; done-when checks: {head['done_when']}")
-    if args.link:
-        for line in compare_link.summary_lines(results, head["link_judgement"]):
-            con.print(line)
-    con.print("load average (1, 5, 15 min) at the start: "
-              + ", ".join(f"{x:.2f}" for x in args.load_start) + "; at the end: "
-              + ", ".join(f"{x:.2f}" for x in os.getloadavg()))
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--duration", type=float, default=20.0, help="tracking time per flight, s")
@@ -418,7 +342,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"flying {m.name} ...", file=sys.stderr, flush=True)
         results[m.name] = run_method(m, base, args.duration, args.speed, args.seed, log_dir,
                                      args.link, target_message)
-    head = add_ratios(results)
+    head = add_ratios(results, BASELINE)
     if args.link is not None:
         from compare_link import judge
 
@@ -436,7 +360,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         print(json.dumps(doc, indent=1))
     else:
-        print_table(results, head, args)
+        print_table(results, head, args, SETTLE_S)
         print(f"logs and compare.json: {log_dir}")
     return 0
 

@@ -50,7 +50,6 @@ position_20's; the issue's bar: >= 15x better at <= 0.5x the bytes.
 from __future__ import annotations
 
 import json
-import math
 import sys
 import time
 from pathlib import Path
@@ -62,9 +61,10 @@ from compare import (  # noqa: I001 - benchmarks/ on sys.path (compare.py)
     ROOT,
     SETTLE_S,
     Method,
-    _fmt,
     track_window,
 )
+from compare_table import fmt as _fmt
+from compare_table import ratio as _ratio
 from px4_metrics import AT_REST_S, _records, metrics_px4, reference  # noqa: F401 - reference: tests
 
 from companion.config import load_config
@@ -236,11 +236,6 @@ def run_px4_method(m: Method, config: Path, duration_s: float, speed: float,
     row["what"] = m.what
     row["wall_s"] = time.monotonic() - wall0
     return row
-
-
-def _ratio(a: Any, b: Any) -> float | None:
-    ok = isinstance(a, (int, float)) and isinstance(b, (int, float)) and b
-    return float(a / b) if ok and math.isfinite(a / b) else None
 
 
 def headline_px4(results: dict[str, dict[str, Any]]) -> dict[str, Any]:

@@ -44,6 +44,8 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from compare_table import fmt  # noqa: E402 - benchmarks/ on sys.path (this script's folder)
+
 from companion.config import ConfigError  # noqa: E402
 from companion.linkemu.profile import LinkProfile, load_profile, resolve_profile_path  # noqa: E402
 
@@ -176,10 +178,6 @@ def summarise(flights: list[dict[str, Any]], rows: list[str]) -> list[dict[str, 
     return out
 
 
-def _fmt(v: float | None, spec: str) -> str:
-    return "-" if v is None else format(v, spec)
-
-
 def print_table(profile: str, config: str, seeds: list[int], duration_s: float,
                 lines: list[dict[str, Any]], mock: str | None = None) -> None:
     mock_text = f", mock {mock}" if mock else ""
@@ -190,15 +188,15 @@ def print_table(profile: str, config: str, seeds: list[int], duration_s: float,
           "| setpoints/s | state Hz | share | mean delay up / down ms |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for ln in lines:
-        spread = (f" [{_fmt(ln['rmse_min_m'], '.3f')}-{_fmt(ln['rmse_max_m'], '.3f')}]"
+        spread = (f" [{fmt(ln['rmse_min_m'], '.3f')}-{fmt(ln['rmse_max_m'], '.3f')}]"
                   if ln["rmse_min_m"] is not None else "")
         print(f"| {ln['row']} | {ln['what']} | {ln['landed']}/{ln['flights']} "
-              f"| {_fmt(ln['rmse_true_ep_m'], '.3f')}{spread} "
-              f"| {_fmt(ln['rmse_true_ref_m'], '.3f')} | {_fmt(ln['rmse_true_follow_m'], '.3f')} "
-              f"| {_fmt(ln['setpoints_per_s'], '.1f')} | {_fmt(ln['state_hz'], '.1f')} "
-              f"| {_fmt(ln['link_share'], '.3f')} "
-              f"| {_fmt(ln['uplink_mean_delay_ms'], '.0f')} / "
-              f"{_fmt(ln['downlink_mean_delay_ms'], '.0f')} |")
+              f"| {fmt(ln['rmse_true_ep_m'], '.3f')}{spread} "
+              f"| {fmt(ln['rmse_true_ref_m'], '.3f')} | {fmt(ln['rmse_true_follow_m'], '.3f')} "
+              f"| {fmt(ln['setpoints_per_s'], '.1f')} | {fmt(ln['state_hz'], '.1f')} "
+              f"| {fmt(ln['link_share'], '.3f')} "
+              f"| {fmt(ln['uplink_mean_delay_ms'], '.0f')} / "
+              f"{fmt(ln['downlink_mean_delay_ms'], '.0f')} |")
     trips = [f"{ln['row']} {t}" for ln in lines for t in ln["trips"]]
     if trips:
         print()
