@@ -2,8 +2,10 @@
 their own real PX4 SITL (SIH) each, with the observer's SIH truth beside them.
 
 Real processes over real UDP in private network namespaces (tests/px4/sitl.py), PX4 at
-``--speed 4``, 6 s of tracking (1 s of metrics window after the 5 s settle): it checks the
-machinery, not the tuning.  position_20 (PX4's own position controller) must fly, stream 20
+``--speed 1`` as the other PX4 tests, 6 s of tracking (1 s of metrics window after the 5 s
+settle): it checks the machinery, not the tuning.  (At ``--speed 4`` a fresh-clone CI run, the
+other xdist worker busy, ended with PX4 itself starved: "No valid data from Baro 0 / Compass 0",
+"Failsafe: blind land", position_20 never at its take-off altitude.)  position_20 (PX4's own position controller) must fly, stream 20
 setpoints per PX4 second and get every metric, against PX4's estimate and SIH's truth; the
 companion's row must be there with its reason, and its metrics when it flew (configs/px4_sitl.toml
 is being re-tuned for PX4).  Skipped with one line without PX4 (tests/px4/conftest.py).
@@ -37,12 +39,12 @@ def _finite(row: dict[str, Any], key: str) -> float:
 def test_compare_px4_rows_have_estimate_and_truth_metrics(tmp_path: Any) -> None:
     proc = subprocess.run(
         [sys.executable, str(ROOT / "benchmarks" / "compare.py"), "--autopilot", "px4",
-         "--methods", "event,position_20", "--duration", "6", "--speed", "4", "--json",
+         "--methods", "event,position_20", "--duration", "6", "--speed", "1", "--json",
          "--out", str(tmp_path)],
         capture_output=True, text=True, timeout=900, cwd=str(ROOT))
     assert proc.stdout.strip(), f"no JSON (rc {proc.returncode}):\n{proc.stderr[-3000:]}"
     doc = json.loads(proc.stdout)
-    assert doc["run"]["autopilot"] == "px4" and doc["run"]["speed"] == 4.0
+    assert doc["run"]["autopilot"] == "px4" and doc["run"]["speed"] == 1.0
     assert proc.returncode == (0 if all(doc[m]["ok"] for m in ("event", "position_20")) else 1)
 
     pos = doc["position_20"]
