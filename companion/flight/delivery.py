@@ -33,17 +33,19 @@ import struct
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from companion.link.downlink import ECHO_HZ
+
 if TYPE_CHECKING:
     from companion.config_flight import LinkConfig
 
-ECHO_PERIOD_S = 0.1  # ATTITUDE_TARGET period of PX4's onboard default (10 Hz), s
+ECHO_PERIOD_S = 1.0 / ECHO_HZ  # ATTITUDE_TARGET period of PX4's onboard default (10 Hz), s
 OFFBOARD_LOSS_S = 1.0  # PX4's COM_OF_LOSS_T: OFFBOARD is left this long after the last arrival, s
 MISS_PROBABILITY = 1e-4  # eps: allowed chance that every attempt of one window is lost
 LOSS_GAIN = 0.05  # weight of one setpoint's outcome in the loss estimate
 MAX_ATTEMPTS_PER_WINDOW = 8
 # keep-alive attempts that cannot wait for an echo go out this far apart (PX4's default echo
 # period, whatever rate the echo was asked for: MAX_ATTEMPTS_PER_WINDOW of them fit in 1 s), s
-ATTEMPT_SPACING_S = 0.1
+ATTEMPT_SPACING_S = ECHO_PERIOD_S
 
 
 def as_float32(values: tuple[float, float, float]) -> tuple[float, float, float]:
