@@ -180,39 +180,6 @@ def truth_metrics(sidecar: Path, truth: Path, settle_s: float,
     reports); this is what the user actually got, and what ``companion simulate`` reports.
     ``rmse_true_ref_m`` / ``rmse_true_follow_m`` split it: the reference against the true
     target, the true vehicle against the reference (companion.flightlog.reference_split)."""
-    import json
-    import math
+    from companion.flightlog.reference_split import truth_metrics as from_logs
 
-    from companion.flightlog.reference_split import NONE as NO_SPLIT
-    from companion.flightlog.reference_split import reference_split
-
-    track_t = []
-    try:
-        for line in sidecar.read_text(encoding="utf-8").splitlines():
-            if '"phase":"track"' in line:
-                track_t.append(json.loads(line)["signals"]["t_s"])
-    except (OSError, ValueError, KeyError):
-        return {"rmse_true_ep_m": None, "max_true_ep_m": None, **NO_SPLIT}
-    if not track_t:
-        return {"rmse_true_ep_m": None, "max_true_ep_m": None, **NO_SPLIT}
-    t0, t1 = track_t[0] + settle_s, track_t[-1]
-    sq, mx, n = 0.0, 0.0, 0
-    try:
-        for line in truth.read_text(encoding="utf-8").splitlines():
-            try:
-                rec = json.loads(line)
-            except ValueError:
-                continue  # a cut last line
-            if rec.get("kind") != "state" or rec.get("target_p_ned_m") is None:
-                continue
-            if not t0 <= rec["t_s"] <= t1:
-                continue
-            e = [rec["p_ned_m"][i] - rec["target_p_ned_m"][i] - offset_ned_m[i] for i in range(3)]
-            en = math.sqrt(sum(x * x for x in e))
-            sq += en * en
-            mx = max(mx, en)
-            n += 1
-    except OSError:
-        return {"rmse_true_ep_m": None, "max_true_ep_m": None, **NO_SPLIT}
-    return {"rmse_true_ep_m": math.sqrt(sq / n) if n else None, "max_true_ep_m": mx if n else None,
-            **reference_split(sidecar, truth, settle_s, offset_ned_m)}
+    return from_logs(sidecar, truth, settle_s, offset_ned_m)

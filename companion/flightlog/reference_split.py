@@ -1,7 +1,8 @@
-"""How much of a mock flight's tracking error is the reference's own (issue 13's error budget).
+"""A mock flight's error against its ground truth, and how much of it is the reference's own.
 
-``rmse_true_ep_m`` (companion.demo.truth_metrics) is the true vehicle against the true target.
-The companion never sees that target: it tracks the reference its conditioner made from the
+``rmse_true_ep_m`` (:func:`truth_metrics`, what ``companion demo`` reports) is the true vehicle
+against the true target, over the truth's states from ``settle_s`` after tracking began to its
+end.  The companion never sees that target: it tracks the reference its conditioner made from the
 target's late, noisy reports (companion.core.conditioning), and the step records of the
 sidecar carry that reference (``p_target_ned_m``, the offset included) at every control step.
 Against the mock's ground truth at the same instants, the error splits into
@@ -11,9 +12,10 @@ Against the mock's ground truth at the same instants, the error splits into
 * ``rmse_true_follow_m``: the true vehicle against that reference: what the control loop, its
   link and its events cost.
 
-Both over the window of ``rmse_true_ep_m`` (tracking, after ``settle_s``), as RMS of the
-norm.  The two need not add in quadrature: when the vehicle lags the reference the way the
-reference lags the target, the errors add; when it lags back towards the target, they cancel.
+Both over the same window, at the steps in it, as RMS of the norm (issue 13's error budget,
+benchmarks/link_error_budget.py).  The two need not add in quadrature: when the vehicle lags
+the reference the way the reference lags the target, the errors add; when it lags back
+towards the target, they cancel.
 The step times are on the autopilot's clock as the companion estimated it (TIMESYNC), the
 truth on the mock's own; the truth (100 Hz) is interpolated linearly to each step.
 """
@@ -26,9 +28,12 @@ from pathlib import Path
 import numpy as np
 
 NONE = {"rmse_true_ref_m": None, "rmse_true_follow_m": None}
+NO_TRUTH = {"rmse_true_ep_m": None, "max_true_ep_m": None, **NONE}
 
 
-def _track_steps(sidecar: Path) -> tuple[np.ndarray, np.ndarray] | None:
+def _track_steps(sidecar: Path) -> tuple[list[float], np.ndarray, np.ndarray]:
+    """Every tracking step's time, and (times, references) of those that carry a reference."""
+    track_t: list[float] = []
     times, refs = [], []
     with sidecar.open(encoding="utf-8") as fh:
         for line in fh:
@@ -36,56 +41,65 @@ def _track_steps(sidecar: Path) -> tuple[np.ndarray, np.ndarray] | None:
                 continue
             try:
                 sig = json.loads(line)["signals"]
+                t = float(sig["t_s"])
             except (ValueError, KeyError, TypeError):
                 continue  # a cut last line (kill -9) or a record of another kind
+            track_t.append(t)
             ref = sig.get("p_target_ned_m")
             if ref is not None and len(ref) == 3:
-                times.append(float(sig["t_s"]))
+                times.append(t)
                 refs.append([float(x) for x in ref])
-    if not times:
-        return None
-    return np.asarray(times), np.asarray(refs)
+    return track_t, np.asarray(times), np.asarray(refs).reshape(-1, 3)
 
 
-def _truth(truth: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+def _truth(truth: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t, true position, true target) of the truth's states that carry a target."""
     t, p, g = [], [], []
     with truth.open(encoding="utf-8") as fh:
         for line in fh:
             try:
                 rec = json.loads(line)
             except ValueError:
-                continue
+                continue  # a cut last line
             if rec.get("kind") != "state" or rec.get("target_p_ned_m") is None:
                 continue
             t.append(rec["t_s"])
             p.append(rec["p_ned_m"])
             g.append(rec["target_p_ned_m"])
-    if len(t) < 2:
-        return None
-    return np.asarray(t), np.asarray(p), np.asarray(g)
+    return np.asarray(t, dtype=float), np.asarray(p).reshape(-1, 3), np.asarray(g).reshape(-1, 3)
 
 
-def reference_split(sidecar: Path, truth: Path, settle_s: float,
-                    offset_ned_m: tuple[float, float, float]) -> dict[str, float | None]:
-    """``rmse_true_ref_m`` and ``rmse_true_follow_m`` (module docstring), or None each when the
-    flight has no tracking steps or the truth does not cover them."""
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.sum(x * x, axis=1))))
+
+
+def truth_metrics(sidecar: Path, truth: Path, settle_s: float,
+                  offset_ned_m: tuple[float, float, float]) -> dict[str, float | None]:
+    """``rmse_true_ep_m`` / ``max_true_ep_m`` (the truth's states in the window) and the split
+    of the module docstring (the steps in it), each file read once; None where unknown."""
     try:
-        steps, states = _track_steps(sidecar), _truth(truth)
+        track_t, t_step, ref = _track_steps(sidecar)
+        t_true, p_true, g_true = _truth(truth)
     except OSError:
-        return dict(NONE)
-    if steps is None or states is None:
-        return dict(NONE)
-    t_step, ref = steps
-    t_true, p_true, g_true = states
-    keep = (t_step >= t_step[0] + settle_s) & (t_step >= t_true[0]) & (t_step <= t_true[-1])
-    if not keep.any():
-        return dict(NONE)
-    ts, ref = t_step[keep], ref[keep]
-    p = np.stack([np.interp(ts, t_true, p_true[:, i]) for i in range(3)], axis=1)
-    g = np.stack([np.interp(ts, t_true, g_true[:, i]) for i in range(3)], axis=1)
-    g = g + np.asarray(offset_ned_m, dtype=float)
+        return dict(NO_TRUTH)
+    if not track_t:
+        return dict(NO_TRUTH)
+    off = np.asarray(offset_ned_m, dtype=float)
+    t0, t1 = track_t[0] + settle_s, track_t[-1]
+    out: dict[str, float | None] = dict(NO_TRUTH)
+    window = (t_true >= t0) & (t_true <= t1)
+    if window.any():
+        e = np.linalg.norm(p_true[window] - g_true[window] - off, axis=1)
+        out["rmse_true_ep_m"] = float(np.sqrt(np.mean(e * e)))
+        out["max_true_ep_m"] = float(e.max())
+    if len(t_true) < 2:
+        return out
+    keep = (t_step >= t0) & (t_step >= t_true[0]) & (t_step <= t_true[-1])
+    if keep.any():
+        ts, r = t_step[keep], ref[keep]
+        p = np.stack([np.interp(ts, t_true, p_true[:, i]) for i in range(3)], axis=1)
+        g = np.stack([np.interp(ts, t_true, g_true[:, i]) for i in range(3)], axis=1) + off
+        out["rmse_true_ref_m"] = _rms(r - g)
+        out["rmse_true_follow_m"] = _rms(p - r)
+    return out
 
-    def rms(x: np.ndarray) -> float:
-        return float(np.sqrt(np.mean(np.sum(x * x, axis=1))))
-
-    return {"rmse_true_ref_m": rms(ref - g), "rmse_true_follow_m": rms(p - ref)}

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from companion.flightlog.reference_split import reference_split
+from companion.flightlog.reference_split import NONE, truth_metrics
 
 
 def _target(t: float) -> list[float]:
@@ -42,25 +42,28 @@ def _write(tmp_path: Path, ref_off: tuple[float, float, float],
 def test_the_split_recovers_both_errors_after_settle(tmp_path: Path) -> None:
     offset = (0.0, 0.0, -0.5)
     side, truth = _write(tmp_path, (0.03, 0.0, 0.0), (0.0, 0.04, 0.0), offset)
-    s = reference_split(side, truth, settle_s=2.0, offset_ned_m=offset)
+    s = truth_metrics(side, truth, settle_s=2.0, offset_ned_m=offset)
     assert s["rmse_true_ref_m"] == pytest.approx(0.03, abs=1e-6)
     assert s["rmse_true_follow_m"] == pytest.approx(0.04, abs=1e-6)
+    assert s["rmse_true_ep_m"] == pytest.approx(0.05, abs=1e-6)  # the two offsets at right angles
+    assert s["max_true_ep_m"] == pytest.approx(0.05, abs=1e-6)
 
 
 def test_without_settle_the_first_seconds_count(tmp_path: Path) -> None:
     side, truth = _write(tmp_path, (0.03, 0.0, 0.0), (0.0, 0.04, 0.0), (0.0, 0.0, 0.0))
-    s = reference_split(side, truth, settle_s=0.0, offset_ned_m=(0.0, 0.0, 0.0))
+    s = truth_metrics(side, truth, settle_s=0.0, offset_ned_m=(0.0, 0.0, 0.0))
     assert s["rmse_true_ref_m"] > 0.5 and s["rmse_true_follow_m"] > 0.5
 
 
 def test_a_cut_last_line_is_skipped_and_no_tracking_gives_none(tmp_path: Path) -> None:
     side, truth = _write(tmp_path, (0.0, 0.02, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), cut=True)
-    s = reference_split(side, truth, settle_s=2.0, offset_ned_m=(0.0, 0.0, 0.0))
+    s = truth_metrics(side, truth, settle_s=2.0, offset_ned_m=(0.0, 0.0, 0.0))
     assert s["rmse_true_ref_m"] == pytest.approx(0.02, abs=1e-6)
     assert s["rmse_true_follow_m"] == pytest.approx(0.0, abs=1e-9)
     empty = tmp_path / "empty.jsonl"
     empty.write_text('{"k":"note","kind":"note"}\n', encoding="utf-8")
-    assert reference_split(empty, truth, 2.0, (0.0, 0.0, 0.0)) == {
-        "rmse_true_ref_m": None, "rmse_true_follow_m": None}
-    assert reference_split(tmp_path / "missing.jsonl", truth, 2.0, (0.0, 0.0, 0.0)) == {
-        "rmse_true_ref_m": None, "rmse_true_follow_m": None}
+    for side_log in (empty, tmp_path / "missing.jsonl"):
+        got = truth_metrics(side_log, truth, 2.0, (0.0, 0.0, 0.0))
+        assert {k: got[k] for k in NONE} == {
+            "rmse_true_ref_m": None, "rmse_true_follow_m": None}
+        assert got["rmse_true_ep_m"] is None
