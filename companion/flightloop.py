@@ -49,6 +49,16 @@ REBOOT_WATCH_S = 0.5  # after an unplanned end, listen this long (wall) for a re
 SET_ATTITUDE_TARGET_ID = 82
 
 
+def tick_period_s(bridge_hz: float) -> float:
+    """How long the loop waits for a datagram before a timer wake-up (wall time), s.
+
+    The controller steps between state samples only at wake-ups ([predictor] bridge_hz), so
+    the wait must not be longer than the bridge's period: with TICK_S alone a bridge_hz above
+    100 Hz was silently held to 90-125 steps per second (measured).
+    """
+    return min(TICK_S, 1.0 / bridge_hz) if bridge_hz > 0.0 else TICK_S
+
+
 class NoAutopilotError(RuntimeError):
     """No autopilot heartbeat (or no state stream) within the timeout; one-line message."""
 
@@ -117,6 +127,7 @@ class FlightLoop:
         self.stop_sent = False
         self.ap_clock = AutopilotClock()  # the autopilot's time between samples ([predictor] bridge_hz)
         self.last_tick_s: float | None = None
+        self.tick_s = tick_period_s(core.bridge_hz)  # the timer's wake-up period (wall), s
         # the autopilot link is read directly (one wake-up per datagram); a reference link, if
         # any, through a reader task into a deque the loop drains (target reports are timestamped)
         self._ref_pending: deque[Any] = deque()
@@ -179,7 +190,7 @@ class FlightLoop:
             data, is_ref = self._ref_pending.popleft(), True
         if data is None:
             try:
-                data = await asyncio.wait_for(link.recv(), TICK_S)
+                data = await asyncio.wait_for(link.recv(), self.tick_s)
             except TimeoutError:
                 data = None
             except ConnectionError as exc:  # a stream ended (device gone, server closed)

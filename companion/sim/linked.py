@@ -37,7 +37,7 @@ from companion.demo import (
 from companion.demo_cli import demo_flight_for_link
 from companion.flight import FlightCore, FlightOptions
 from companion.flightlog.recorder import open_recorder_in
-from companion.flightloop import TICK_S, FlightLoop
+from companion.flightloop import FlightLoop
 from companion.link.session import OffboardSession
 from companion.linkemu.channel import DOWNLINK, UPLINK, LinkChannel, seeded_rngs
 from companion.linkemu.edge import RadioChannel, channel_report
@@ -155,7 +155,7 @@ def fly_linked(link: str, *, cfg: Config | None = None, duration_s: float = 20.0
                     loop.process([data])
                 if now >= next_tick:  # the loop's timer wake-ups between datagrams
                     loop.process([])
-                    next_tick = now + TICK_S
+                    next_tick = now + loop.tick_s
         finally:
             loop.end()
             recorder.close()

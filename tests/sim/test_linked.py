@@ -61,3 +61,38 @@ def test_virtual_needs_a_link() -> None:
     out = subprocess.run([sys.executable, "-m", "companion", "demo", "--virtual"],
                          capture_output=True, text=True, timeout=60, check=False)
     assert out.returncode == 2 and "--link" in out.stderr
+
+
+def _track_steps_per_s(sidecar: Path) -> float:
+    t = [r["t_s"] for r in map(json.loads, sidecar.read_text(encoding="utf-8").splitlines())
+         if r.get("k") == "step" and r["signals"].get("phase") == "track"]
+    return (len(t) - 1) / (t[-1] - t[0])
+
+
+@pytest.mark.slow
+def test_the_bridge_steps_at_its_rate_above_the_loop_s_100_hz_timer(tmp_path: Path) -> None:
+    """[predictor] bridge_hz above 100 was held to 90-125 steps/s by the loop's 10 ms timer
+    (flightloop.TICK_S): between state samples the controller steps only at wake-ups.  Now the
+    timer wakes at the bridge's rate.  On a perfect link with the downlink planned for a SiK
+    radio (23 Hz of state), 250 steps/s track closer than 100 (4 seeds: 0.045 against 0.058 m;
+    through sik57600 itself the faster bridge trips: docs/link-emulator.md)."""
+    profile = tmp_path / "perfect.toml"
+    profile.write_text(f'extends = "{ROOT / "configs" / "links" / "sik57600.toml"}"\n'
+                       "[link]\ncapacity_bytes_s = 100000\nautopilot_data_rate_bytes_s = 50000\n"
+                       "[uplink]\nlatency_ms = 0.0\njitter_ms = 0.0\nloss = 0.0\n"
+                       "[downlink]\nlatency_ms = 0.0\njitter_ms = 0.0\nloss = 0.0\n",
+                       encoding="utf-8")
+    got = {}
+    for hz in (100, 250):
+        cfg_path = tmp_path / f"b{hz}.toml"
+        cfg_path.write_text(f'extends = "{ROOT / "configs" / "mock_case2_sik.toml"}"\n'
+                            "[link]\ncapacity_bytes_s = 5760.0\n"
+                            f"[predictor]\nbridge_hz = {hz}.0\n", encoding="utf-8")
+        s, ok = fly_linked(str(profile), cfg=load_config(cfg_path), duration_s=6.0, seed=1,
+                           log_dir=tmp_path, stem=f"b{hz}")
+        assert ok and s["landed"], s["reason"]
+        assert s["downlink_plan"]["state_hz"] < 30.0  # sparse state: the bridge does the work
+        got[hz] = (_track_steps_per_s(Path(s["sidecar"])), s["rmse_true_ep_m"])
+    assert 80.0 < got[100][0] <= 101.0
+    assert got[250][0] > 150.0, got
+    assert got[250][1] < got[100][1], got
