@@ -1,22 +1,31 @@
-"""What the offboard session does with each message it accepts (companion/link/session.py).
+"""What the offboard session does with each frame it receives (companion/link/session.py).
 
-One handler per message: it turns the frame into events (companion/link/telemetry.py), updates
+Routing first: which system a frame is from (the autopilot, adopted from its first heartbeat;
+the target; anyone else, counted), and a handler's bug costs the frame, not the flight.  Then
+one handler per message: it turns the frame into events (companion/link/telemetry.py), updates
 the vehicle's state, the command tracker or the TIMESYNC estimator, and rejects what does not
 fit (counted, never raised).  ``OffboardSession`` owns the state; this mixin only holds the
-handlers, so the session's own file keeps the protocol: heartbeats, streams, commands, sends.
+receive side, so the session's own file keeps the protocol: heartbeats, streams, commands, sends.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
+from types import MappingProxyType
 from typing import Any
 
 from companion.link import events as ev
 from companion.link import telemetry as tm
 from companion.link.codec import DecodedFrame
+from companion.link.session_config import (
+    MAV_AUTOPILOT_INVALID,
+    MAV_TYPE_GCS,
+    MAV_TYPE_ONBOARD_CONTROLLER,
+)
 
 
 class InboundMixin:
-    """The ``_on_*`` handlers of :class:`~companion.link.session.OffboardSession`."""
+    """The routing and the ``_on_*`` handlers of :class:`~companion.link.session.OffboardSession`."""
 
     _events: list[Any]
     config: Any
@@ -107,3 +116,102 @@ class InboundMixin:
         else:
             order = (f"target:{sysid}:lpn", int(msg.time_boot_ms))
             self._accept("target", order, lambda: tm.local_target_report(msg, sysid, now_s))
+
+    # ---------------------------------------------------------------- routing
+    def _dispatch_safely(self, frame: DecodedFrame, now_s: float) -> str | None:
+        """A bug tripped by one odd frame must cost that frame, not the flight."""
+        try:
+            return self._dispatch(frame, now_s)
+        except Exception:  # noqa: BLE001 - counted and warned like any bad input
+            self._reject("handler_error")
+            return None
+
+    def _dispatch(self, frame: DecodedFrame, now_s: float) -> str | None:
+        """Route one frame; return "autopilot", "target" or None (counted, ignored)."""
+        cfg = self.config
+        if self._ap_sysid is None and self._is_autopilot_heartbeat(frame):
+            self._adopt_autopilot(frame.sysid)
+        if frame.sysid == self._ap_sysid and frame.compid == cfg.autopilot_compid:
+            self._stream_seen_s[frame.msgid] = now_s
+            handler = _AUTOPILOT_HANDLERS.get(frame.name)
+            if handler is not None:
+                handler(self, frame.msg, now_s)
+            return "autopilot"
+        if cfg.target_sysid is not None and frame.sysid == cfg.target_sysid:
+            if frame.name in ("FOLLOW_TARGET", "LOCAL_POSITION_NED"):
+                self._on_target(frame, now_s)
+            return "target"
+        if frame.name == "FOLLOW_TARGET":
+            self._reject("foreign_follow_target")
+        elif frame.sysid == self._ap_sysid:
+            self._counts["other_component"] = self._counts.get("other_component", 0) + 1
+        else:
+            self._reject("foreign_sysid")
+        return None
+
+    def _is_autopilot_heartbeat(self, frame: DecodedFrame) -> bool:
+        msg = frame.msg
+        return (
+            frame.name == "HEARTBEAT"
+            and frame.compid == self.config.autopilot_compid
+            and frame.sysid != self.config.target_sysid
+            and int(msg.autopilot) != MAV_AUTOPILOT_INVALID
+            and int(msg.type) not in (MAV_TYPE_GCS, MAV_TYPE_ONBOARD_CONTROLLER)
+        )
+
+    def _adopt_autopilot(self, sysid: int) -> None:
+        """``autopilot_sysid = None``: the first autopilot heard is ours (and our sysid)."""
+        self._ap_sysid = sysid
+        self._commands.target_system = sysid
+        if self.config.own_sysid is None:
+            self.codec.src_system = sysid
+
+    def _reboot_check(self, time_boot_ms: int) -> None:
+        before = self._clock.observe_boot(time_boot_ms)
+        if before is not None:
+            self._events.append(ev.AutopilotRebooted(before, time_boot_ms))
+            self._reboot_latched = True
+            if self._commands.queues:  # never re-arm / re-enter OFFBOARD by a stale retry
+                self._reject("commands_cancelled_by_reboot")
+            self._commands.clear()
+            self.timesync.reset()  # the autopilot's clock started over
+            self._request_streams(self._now_s or 0.0)
+
+    def _accept(self, kind: str, order: tuple[str, int] | None, make: Callable[[], ev.Event]) -> None:
+        """Emit ``make()`` if the sample is new (per ``order = (stream, time_ms)``) and valid.
+
+        Rejections are counted as the ordering kind or ``invalid_<kind>``.
+        """
+        if order is not None:
+            rejection = self._clock.order(*order)
+            if rejection is not None:
+                self._reject(rejection)
+                return
+        try:
+            event = make()
+        except (ValueError, TypeError, OverflowError):
+            self._reject(f"invalid_{kind}")
+            return
+        self._events.append(event)
+
+    def _vehicle_update(self, update: Callable[[Any], list[ev.Event]], msg: Any, bad: str) -> None:
+        try:
+            self._events.extend(update(msg))
+        except ValueError:
+            self._reject(bad)
+
+
+_AUTOPILOT_HANDLERS: Mapping[str, Callable[[InboundMixin, Any, float], None]] = MappingProxyType(
+    {
+        "HEARTBEAT": InboundMixin._on_heartbeat,
+        "LOCAL_POSITION_NED": InboundMixin._on_local_position,
+        "ATTITUDE_QUATERNION": InboundMixin._on_attitude,
+        "COMMAND_ACK": InboundMixin._on_command_ack,
+        "EXTENDED_SYS_STATE": InboundMixin._on_extended_sys_state,
+        "GPS_GLOBAL_ORIGIN": InboundMixin._on_gps_origin,
+        "HOME_POSITION": InboundMixin._on_home,
+        "AUTOPILOT_VERSION": InboundMixin._on_autopilot_version,
+        "TIMESYNC": InboundMixin._on_timesync,
+        "ATTITUDE_TARGET": InboundMixin._on_attitude_target,
+    }
+)
