@@ -1,6 +1,7 @@
 """Commands of the flight core: submission, COMMAND_ACK and timeout handling, retries, and the
-heartbeat that must confirm an accepted ACK (sans-I/O; a mixin of
-:class:`companion.flight.core.FlightCore`).
+heartbeat that must confirm an accepted ACK, with what PX4's mode and armed state then mean for
+the phase (a failsafe out of OFFBOARD; the disarm that ends a landing, or a flight; sans-I/O; a
+mixin of :class:`companion.flight.core.FlightCore`).
 
 "offboard" (DO_SET_MODE 1, 6), "arm", "land" (1, 4, 6) are submitted by name; a rejection is
 reported with its MAV_RESULT name and retried ``attempts`` times ``retry_s`` apart; an ACCEPTED
@@ -103,3 +104,48 @@ class CommandsMixin:
             self._finish(False, f"{late[0]} accepted by COMMAND_ACK, but no heartbeat showed the "
                          f"vehicle {what} within {self.opt.confirm_s:g} s: setpoints stopped, "
                          "control stays with the autopilot", out)
+
+    def _on_mode(self, e: ev.ModeChanged, out: list[Action]) -> None:
+        self.mode = e.mode
+        out.append(NoteAction("mode", f"mode {e.previous} -> {e.mode}"))
+        previous = e.previous
+        if "offboard" in self._unconfirmed and self.phase in ("arming", "flying"):
+            if e.mode == "OFFBOARD":
+                self._unconfirmed.pop("offboard")  # the heartbeat confirms the ACK
+                return
+            previous = "OFFBOARD"  # PX4 said it switched: any other mode now is a way out of it
+        if e.mode == "OFFBOARD" and self.phase == "offboard":  # the heartbeat before any ACK
+            self._pending.pop("offboard", None)
+            self._go("arming", out, "in OFFBOARD; arming")
+            self._submit("arm", out)
+        elif e.mode == "AUTO.LAND" and self.phase == "landing":
+            self._pending.pop("land", None)
+        elif previous == "OFFBOARD" and self.phase == "landing":  # before our LAND took
+            self.offboard_failsafes += 1
+            out.append(NoteAction("warning", f"autopilot left OFFBOARD for {e.mode} while our "
+                                  "AUTO.LAND was pending"))
+        elif previous == "OFFBOARD" and self.phase in ("arming", "flying"):
+            self.offboard_failsafes += 1
+            self._finish(False, f"autopilot left OFFBOARD for {e.mode} (failsafe?): setpoints "
+                         "stopped, control stays with the autopilot", out)
+
+    def _on_armed(self, e: ev.ArmedChanged, out: list[Action]) -> None:
+        self.armed = e.armed
+        if e.armed and self.phase in ("arming", "flying") and "arm" in self._unconfirmed:
+            self._unconfirmed.pop("arm")  # the heartbeat confirms the ACK
+            if self.mode != "OFFBOARD":  # armed, yet the same heartbeat is in another mode
+                self.offboard_failsafes += 1
+                self._finish(False, f"armed, but the autopilot is in {self.mode}, not the "
+                             "OFFBOARD its COMMAND_ACK accepted (failsafe?): setpoints stopped, "
+                             "control stays with the autopilot", out)
+        elif e.armed and self.phase == "arming" and self._takeoff_at_s is None:  # heartbeat first
+            self._pending.pop("arm", None)
+            self._t_armed_s = self._t_s
+            self._go("flying", out, "armed; taking off")
+        elif not e.armed and self.phase == "landing":
+            self.landed = True
+            short = self._incomplete()
+            self._finish(short is None, "landed and disarmed" + (f", but {short}" if short else ""),
+                         out)
+        elif not e.armed and self.phase == "flying":
+            self._finish(False, "disarmed in flight by the autopilot", out)

@@ -36,7 +36,6 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 from companion.config import Config
@@ -60,6 +59,7 @@ from companion.flight.inputs import (
     StopRequest,
 )
 from companion.flight.metrics import TrackingMetrics
+from companion.flight.options import FlightOptions
 from companion.flight.reference import ReferenceTracker
 from companion.flight.safety_hooks import SafetyMixin
 from companion.flight.supervisor import Handover, Supervisor, Trip
@@ -72,36 +72,6 @@ ZERO3: Vec3 = (0.0, 0.0, 0.0)
 PHASES = ("connect", "streams", "target", "entry", "offboard", "arming", "flying", "holding", "landing",
           "done")
 MAX_LINK_DELAY_S = 0.5  # a round trip beyond this is not predicted over (clamped), s
-
-
-@dataclass(frozen=True, slots=True)
-class FlightOptions:
-    """Mission settings beyond the config file (times are autopilot seconds)."""
-
-    reference: str = "follow-target"  # follow-target | local-position | builtin
-    duration_s: float = 20.0  # tracking time before landing, s
-    settle_s: float = 5.0  # metrics start this long after tracking began, s
-    entry_period_s: float = 0.05  # entry setpoint period (PX4 needs > 2 Hz), s
-    attempts: int = 3  # submissions of a rejected OFFBOARD / arm / land command
-    retry_s: float = 1.0  # wait before re-submitting a rejected command, s
-    approach_timeout_s: float = 60.0  # take-off + approach must meet the target within this, s
-    confirm_s: float = 5.0  # a heartbeat must show an ACK-accepted OFFBOARD / arm within this, s
-    arm_idle_s: float = 1.0  # after an accepted arm ACK, PX4 idles the motors this long (COM_SPOOLUP_TIME), s
-    climb_tolerance_m: float = 0.15  # climb done within this of the take-off point, m
-    handover_m: float = 0.003  # approach reference this close to the target's: track, m
-    handover_m_s: float = 0.02  # ... and this close in velocity, m/s
-    # the config is the mock's default (no --config): fly only an autopilot whose
-    # AUTOPILOT_VERSION says it is the built-in mock (uid b"MOCK"), asked for on connect
-    mock_only: bool = False
-    version_timeout_s: float = 5.0  # no AUTOPILOT_VERSION within this: not the mock, s
-    version_retry_s: float = 0.5  # asked again this often meanwhile (a lossy link loses some), s
-
-    def __post_init__(self) -> None:
-        if self.reference not in ("follow-target", "local-position", "builtin"):
-            raise ValueError(f"--reference must be follow-target, local-position or builtin, "
-                             f"got {self.reference!r}")
-        if not self.duration_s > 0:
-            raise ValueError(f"--duration must be > 0, got {self.duration_s}")
 
 
 class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin, GatesMixin):
@@ -270,51 +240,6 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin, GatesMixin):
             if self._land_t_s is not None and t - self._land_t_s > self.cfg.flight.land_timeout_s:
                 self._finish(False, f"no disarm within {self.cfg.flight.land_timeout_s} s of "
                              "AUTO.LAND", out)
-
-    def _on_mode(self, e: ev.ModeChanged, out: list[Action]) -> None:
-        self.mode = e.mode
-        out.append(NoteAction("mode", f"mode {e.previous} -> {e.mode}"))
-        previous = e.previous
-        if "offboard" in self._unconfirmed and self.phase in ("arming", "flying"):
-            if e.mode == "OFFBOARD":
-                self._unconfirmed.pop("offboard")  # the heartbeat confirms the ACK
-                return
-            previous = "OFFBOARD"  # PX4 said it switched: any other mode now is a way out of it
-        if e.mode == "OFFBOARD" and self.phase == "offboard":  # the heartbeat before any ACK
-            self._pending.pop("offboard", None)
-            self._go("arming", out, "in OFFBOARD; arming")
-            self._submit("arm", out)
-        elif e.mode == "AUTO.LAND" and self.phase == "landing":
-            self._pending.pop("land", None)
-        elif previous == "OFFBOARD" and self.phase == "landing":  # before our LAND took
-            self.offboard_failsafes += 1
-            out.append(NoteAction("warning", f"autopilot left OFFBOARD for {e.mode} while our "
-                                  "AUTO.LAND was pending"))
-        elif previous == "OFFBOARD" and self.phase in ("arming", "flying"):
-            self.offboard_failsafes += 1
-            self._finish(False, f"autopilot left OFFBOARD for {e.mode} (failsafe?): setpoints "
-                         "stopped, control stays with the autopilot", out)
-
-    def _on_armed(self, e: ev.ArmedChanged, out: list[Action]) -> None:
-        self.armed = e.armed
-        if e.armed and self.phase in ("arming", "flying") and "arm" in self._unconfirmed:
-            self._unconfirmed.pop("arm")  # the heartbeat confirms the ACK
-            if self.mode != "OFFBOARD":  # armed, yet the same heartbeat is in another mode
-                self.offboard_failsafes += 1
-                self._finish(False, f"armed, but the autopilot is in {self.mode}, not the "
-                             "OFFBOARD its COMMAND_ACK accepted (failsafe?): setpoints stopped, "
-                             "control stays with the autopilot", out)
-        elif e.armed and self.phase == "arming" and self._takeoff_at_s is None:  # heartbeat first
-            self._pending.pop("arm", None)
-            self._t_armed_s = self._t_s
-            self._go("flying", out, "armed; taking off")
-        elif not e.armed and self.phase == "landing":
-            self.landed = True
-            short = self._incomplete()
-            self._finish(short is None, "landed and disarmed" + (f", but {short}" if short else ""),
-                         out)
-        elif not e.armed and self.phase == "flying":
-            self._finish(False, "disarmed in flight by the autopilot", out)
 
     def _on_landed_state(self, e: ev.LandedState, out: list[Action]) -> None:
         out.append(NoteAction("info", f"landed state {e.name}"))
