@@ -28,7 +28,8 @@ import pytest
 
 from tests.px4.sitl import ROOT, px4_sitl, unavailable_reason
 
-#: the companion's tilt figure after a trip may pass the bound by this much while PX4 takes over
+#: the companion's tilt figure after a predicted-tilt trip may pass the prediction by this much
+#: while PX4 takes over
 HAND_OVER_MARGIN_DEG = 5.0
 
 REASON = unavailable_reason()
@@ -94,8 +95,8 @@ def test_true_tilt_stays_below_45_deg_while_the_companion_flies(flight: dict) ->
     assert max(tilts) <= 45.0
     # The companion's own figure also covers the hand-over, where PX4's AUTO.LOITER stops a
     # vehicle that was rotating at up to 3.6 rad/s when the supervisor tripped: it must stay
-    # within 45 deg, or within the tilt the supervisor predicted when that prediction was the
-    # trip.  Measured (tilt_only, 4 flights): predicted 45.3 / 45.4 / 48.4 / 49.3 deg at the
+    # within 45 deg, or within the tilt the supervisor predicted (plus HAND_OVER_MARGIN_DEG) when
+    # that prediction was the trip.  Measured (tilt_only, 4 flights): predicted 45.3 / 45.4 / 48.4 / 49.3 deg at the
     # trip, then 34.5 / 37.3 / 45.6 / 41.9 deg at most.  A bound of 45 alone failed 2 of 4
     # fresh-clone CI runs on 2026-12-22 (45.39 and 45.60 deg).  The prediction looks 0.13 s
     # ahead at the rate of the moment, and PX4 may take longer to take over: on 2026-12-24 one
@@ -103,7 +104,6 @@ def test_true_tilt_stays_below_45_deg_while_the_companion_flies(flight: dict) ->
     # hand-over that lets the vehicle run on (113 deg without the supervisor) still fails.
     bound = 45.0
     predicted = re.search(r"predicted tilt ([0-9.]+) deg", flight["summary"]["reason"] or "")
-    if predicted is not None:
-        bound = max(bound, float(predicted.group(1)))
-    bound += HAND_OVER_MARGIN_DEG
+    if predicted is not None:  # only a predicted-tilt trip hands over a vehicle still rotating
+        bound = max(bound, float(predicted.group(1))) + HAND_OVER_MARGIN_DEG
     assert flight["summary"]["max_tilt_deg"] <= bound, flight["summary"]["reason"]
