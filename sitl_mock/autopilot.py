@@ -303,6 +303,8 @@ class Autopilot:
             return telemetry.gps_global_origin(home, self.t_s)
         if name == "attitude_target":
             return telemetry.attitude_target(t_ms, self.omega_cmd, self.thrust_norm_cmd)
+        if name in telemetry.SILENT_STREAMS:
+            return None  # scheduled for the data-rate budget only (telemetry.SILENT_STREAMS)
         raise KeyError(name)
 
     def _echo(self, link: Link) -> Any:

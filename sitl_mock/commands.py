@@ -248,6 +248,6 @@ def _request(ap: Autopilot, p1: float) -> tuple[int, list[Any]]:
     if msg_id == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
         return ACCEPTED, [telemetry.autopilot_version()]
     name = telemetry.STREAM_BY_ID.get(msg_id)
-    if name is None:
+    if name is None or name in telemetry.SILENT_STREAMS:
         return UNSUPPORTED, []
     return ACCEPTED, [ap.stream_msg(name)]

@@ -22,7 +22,7 @@ from typing import Any
 STREAM_NAMES = (
     "heartbeat", "sys_status", "extended_sys_state", "attitude", "attitude_quaternion",
     "local_position_ned", "global_position_int", "highres_imu", "home_position",
-    "gps_global_origin", "attitude_target",
+    "gps_global_origin", "attitude_target", "statustext",
 )
 
 
@@ -196,6 +196,9 @@ class StreamRates:
     home_position: float = 0.5
     gps_global_origin: float = 0.1
     attitude_target: float = 10.0  # PX4's onboard link: the rate setpoint it flies (an echo)
+    # PX4 asks STATUSTEXT at 20 Hz on both links; the mock has no texts to send, but PX4's
+    # data-rate budget counts the stream's full frame at that rate all the same (telemetry.py)
+    statustext: float = 20.0
 
 
 GCS_DEFAULT_RATES = StreamRates(

@@ -28,7 +28,13 @@ STREAM_IDS = {
     "home_position": mavlink.MAVLINK_MSG_ID_HOME_POSITION,
     "gps_global_origin": mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN,
     "attitude_target": mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET,
+    "statustext": mavlink.MAVLINK_MSG_ID_STATUSTEXT,
 }
+#: streams the mock schedules but never sends: PX4 sends a STATUSTEXT only when a text is
+#: queued, yet Mavlink::update_rate_mult counts its 66 B frame at its configured rate (20 Hz
+#: on the onboard link: 1 320 B/s), which at MAV_X_RATE 2880 B/s slowed every other stream of
+#: a SiK radio's downlink plan by 0.72 on PX4 SITL ("tx rate mult: 0.720", 2026-12-24)
+SILENT_STREAMS = ("statustext",)
 STREAM_BY_ID = {v: k for k, v in STREAM_IDS.items()}
 assert tuple(STREAM_IDS) == STREAM_NAMES
 # MAVLink 2 frame of each stream at its full payload, B (10 header + payload + 2 CRC), as PX4's

@@ -7,7 +7,8 @@ half-duplex) and a share ``s`` (``[link]`` of the flight config), the plan keeps
 
     uplink (HEARTBEAT 1 Hz, TIMESYNC, setpoints at the reserved rate)
     + downlink (HEARTBEAT, TIMESYNC answers, ATTITUDE_TARGET 10 Hz, EXTENDED_SYS_STATE,
-      HOME_POSITION, GPS_GLOBAL_ORIGIN, other traffic, and the two state streams at rate r)
+      HOME_POSITION, GPS_GLOBAL_ORIGIN, STATUSTEXT 1 Hz, other traffic, and the two state
+      streams at rate r)
     <= s C
 
 by lowering ``r`` from ``flight.state_stream_hz`` as far as it must (never below
@@ -33,16 +34,25 @@ from companion.link.session_config import DEFAULT_STREAMS_OFF
 FRAME_OVERHEAD_B = 12  # MAVLink 2: 10 header + 2 CRC, unsigned
 SIGNATURE_B = 13  # MAVLink 2 signature block when signed
 ECHO_HZ = 10.0  # ATTITUDE_TARGET: PX4's onboard default ([link] echo_hz may ask for less)
-STATUS_HZ = {  # streams the flight reads besides the state and the echo, Hz
+STATUS_HZ = {  # streams the flight reads (or keeps in its log) besides the state and the echo, Hz
     d.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,  # landed state
     d.MAVLINK_MSG_ID_HOME_POSITION: 0.2,  # home / origin: target reports in WGS-84 -> local NED
     d.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN: 0.2,
+    # PX4's texts (queued: one per period at most), kept for the tlog.  PX4's onboard link asks
+    # STATUSTEXT at 20 Hz, and its data-rate budget (Mavlink::update_rate_mult) counts a full
+    # 66 B frame at that rate whether or not a text is queued: at MAV_X_RATE 2880 B/s (a SiK
+    # radio's TELEM port) that 1 320 B/s slowed every other stream by 0.72 (PX4 SITL, `mavlink
+    # status`: "tx rate mult: 0.720"; the state asked at 22.9 Hz came at 16.5 Hz).  1 Hz costs 66 B/s.
+    d.MAVLINK_MSG_ID_STATUSTEXT: 1.0,
 }
 STATE_STREAMS = (d.MAVLINK_MSG_ID_LOCAL_POSITION_NED, d.MAVLINK_MSG_ID_ATTITUDE_QUATERNION)
 
 #: PX4's onboard-link defaults (and the mock's) the flight never reads, beyond the session's own
 #: list: off when a plan is made.  HEARTBEAT stays (mode and arming), COMMAND_ACK and the
 #: TIMESYNC answers are not streams.  PX4's own TIMESYNC requests and PING are its link timing.
+#: The second row are onboard streams PX4 SITL listed on its link (`mavlink status streams`,
+#: 2026-12-24) that send only when their data exists (ESCs, a gimbal, flow, debug values): on
+#: a vehicle that has it, each would take bytes and, through PX4's rate budget, slow the state.
 EXTRA_STREAMS_OFF: tuple[int, ...] = tuple(
     getattr(d, f"MAVLINK_MSG_ID_{name}") for name in (
         "SYS_STATUS", "BATTERY_STATUS", "TIMESYNC", "SYSTEM_TIME", "PING", "MISSION_CURRENT",
@@ -51,7 +61,14 @@ EXTRA_STREAMS_OFF: tuple[int, ...] = tuple(
         "COLLISION", "CAMERA_TRIGGER", "ACTUATOR_OUTPUT_STATUS", "GIMBAL_DEVICE_ATTITUDE_STATUS",
         "HYGROMETER_SENSOR", "RAW_RPM", "OPEN_DRONE_ID_BASIC_ID", "OPEN_DRONE_ID_OPERATOR_ID",
         "OPEN_DRONE_ID_ARM_STATUS",
-    ) if hasattr(d, f"MAVLINK_MSG_ID_{name}"))
+        "MOUNT_ORIENTATION", "OBSTACLE_DISTANCE", "OPTICAL_FLOW_RAD", "DEBUG",
+        "DEBUG_FLOAT_ARRAY", "DEBUG_VECT", "NAMED_VALUE_FLOAT", "GIMBAL_DEVICE_SET_ATTITUDE",
+        "GIMBAL_MANAGER_STATUS", "ORBIT_EXECUTION_STATUS", "GPS_STATUS",
+    ) if hasattr(d, f"MAVLINK_MSG_ID_{name}")) + (
+    # not in pymavlink's dialects, by number: LINK_NODE_STATUS (8, 48 B at 1 Hz) and
+    # TIME_ESTIMATE_TO_TARGET (380, 32 B at 1 Hz), both sent by PX4 SITL on its onboard link
+    # (seen on the wire as ids 8 and 380); ESC_INFO (290) and ESC_STATUS (291), 10 Hz each
+    8, 380, 290, 291)
 
 
 def frame_bytes(msgid: int, signed: bool = False) -> int:

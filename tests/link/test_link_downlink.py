@@ -97,3 +97,28 @@ def test_a_slower_echo_is_asked_for_and_its_bytes_go_to_the_state() -> None:
 def test_echo_hz_must_be_positive() -> None:
     with pytest.raises(ValueError, match="echo_hz"):
         plan_downlink(5760, 0.6, 50.0, 10.0, 12.0, 0.25, echo_hz=0.0)
+
+
+def test_px4s_rate_budget_leaves_the_planned_streams_unslowed() -> None:
+    """PX4 slows every stream by one factor when the frames it budgets exceed MAV_X_RATE, and it
+    budgets its onboard STATUSTEXT at 20 Hz x 66 B though no text is queued: with the SiK plan
+    that was 0.72 on PX4 SITL (state asked 22.9 Hz, came at 16.5).  The plan asks STATUSTEXT at
+    1 Hz; fed to the mock's copy of PX4's budget (PX4's onboard defaults, then the plan's
+    SET_MESSAGE_INTERVALs), the state comes at the planned rate."""
+    from sitl_mock.config import StreamRates, rates_hz
+    from sitl_mock.telemetry import STREAM_BY_ID, Scheduler
+
+    p = plan_downlink(5760, 0.6, 100.0, 10.0, 12.0, 0.25, echo_hz=5.0)
+    assert dict(p.streams_us)[d.MAVLINK_MSG_ID_STATUSTEXT] == 1_000_000
+    assert {8, 380} <= set(p.streams_off)  # LINK_NODE_STATUS, TIME_ESTIMATE_TO_TARGET
+    px4 = Scheduler.from_rates(rates_hz(StreamRates()), 0.0, data_rate_bytes_s=2880.0)
+    assert px4.rate_mult < 0.3  # PX4's defaults alone: ~10 kB/s into 2880 B/s
+    for msgid, us in ((m, -1) for m in p.streams_off):
+        if msgid in STREAM_BY_ID:
+            px4.set_interval_us(STREAM_BY_ID[msgid], us, 0.0)
+    for msgid, us in p.streams_us:
+        px4.set_interval_us(STREAM_BY_ID[msgid], us, 0.0)
+    assert px4.rate_mult == 1.0
+    assert 1.0 / px4.effective_interval_s("local_position_ned") == pytest.approx(p.state_hz)
+    px4.set_interval_us("statustext", 50_000, 0.0)  # PX4's own 20 Hz: the state is slowed
+    assert 1.0 / px4.effective_interval_s("local_position_ned") < 0.8 * p.state_hz

@@ -59,7 +59,8 @@ def test_switching_streams_off_gives_the_rest_their_own_rates_back() -> None:
     keep = {mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
             mavlink.MAVLINK_MSG_ID_HEARTBEAT}
     for name in ("ATTITUDE", "GLOBAL_POSITION_INT", "HIGHRES_IMU", "SYS_STATUS",
-                 "EXTENDED_SYS_STATE", "HOME_POSITION", "GPS_GLOBAL_ORIGIN", "ATTITUDE_TARGET"):
+                 "EXTENDED_SYS_STATE", "HOME_POSITION", "GPS_GLOBAL_ORIGIN", "ATTITUDE_TARGET",
+                 "STATUSTEXT"):
         msg_id = getattr(mavlink, f"MAVLINK_MSG_ID_{name}")
         assert msg_id not in keep
         assert cl.ack(511, msg_id, -1) == ACCEPTED
@@ -90,3 +91,26 @@ def test_a_negative_data_rate_is_refused(tmp_path) -> None:
     bad.write_text(f'extends = "{mock_toml}"\n[link]\nonboard_data_rate_bytes_s = -1.0\n')
     with pytest.raises(ConfigError, match="onboard_data_rate_bytes_s"):
         load_config(bad)
+
+
+def test_statustext_counts_in_the_budget_though_no_text_is_sent() -> None:
+    """PX4 SITL at MAV_X_RATE 2880 with the SiK downlink plan of 2026-12-22 (state 22.9 Hz, echo
+    5 Hz) and its onboard STATUSTEXT at 20 Hz: "tx rate mult: 0.720", the state came at 16.5 Hz
+    (`mavlink status`; PX4 also counted LINK_NODE_STATUS and TIME_ESTIMATE_TO_TARGET, 80 B/s,
+    that the mock does not have).  Asked at 1 Hz, as the plan now does, nothing is slowed."""
+    plan = {"heartbeat": 1.0, "local_position_ned": 22.9, "attitude_quaternion": 22.9,
+            "attitude_target": 5.0, "extended_sys_state": 1.0, "home_position": 0.2,
+            "gps_global_origin": 0.2}
+    s = Scheduler.from_rates({**plan, "statustext": 20.0}, 0.0, data_rate_bytes_s=2880.0)
+    assert STREAM_FRAME_BYTES["statustext"] == 12 + 54
+    assert s.rate_mult == pytest.approx(0.735, abs=0.002)
+    assert 1.0 / s.effective_interval_s("local_position_ned") == pytest.approx(16.8, abs=0.1)
+    assert Scheduler.from_rates({**plan, "statustext": 1.0}, 0.0,
+                                data_rate_bytes_s=2880.0).rate_mult == 1.0
+
+
+def test_the_mock_sends_no_statustext_and_refuses_to_request_one() -> None:
+    _ap, cl = limited(0.0)
+    cl.run(1.0)
+    assert not any(m.get_type() == "STATUSTEXT" for m in cl.inbox)
+    assert cl.ack(512, mavlink.MAVLINK_MSG_ID_STATUSTEXT) == mavlink.MAV_RESULT_UNSUPPORTED
