@@ -46,6 +46,9 @@ class VehicleModel:
     rate_lead_scale: float = _spec(nonneg=True, required=False, default=1.0)
     # low-pass on Omega_hat (37) ahead of the trigger (36) and the sent rates, Hz (0: off, the paper)
     rate_command_filter_hz: float = _spec(nonneg=True, required=False, default=0.0)
+    # the autopilot's velocity made consistent with its position below 1 / this, s (0: as sent;
+    # companion/flight/velocity.py: PX4's EKF2 lets them disagree by 0.1-0.3 m/s)
+    velocity_bias_tau_s: float = _spec(nonneg=True, required=False, default=0.0)
 
 
 @dataclass(frozen=True, slots=True)

@@ -64,6 +64,7 @@ from companion.flight.reference import ReferenceTracker
 from companion.flight.safety_hooks import SafetyMixin
 from companion.flight.supervisor import Handover, Supervisor, Trip
 from companion.flight.takeoff import SpoolUp
+from companion.flight.velocity import VelocityBias, consistent_velocity
 from companion.link import events as ev
 from companion.params import conditioner_params, controller_params, predictor_params
 
@@ -116,6 +117,7 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin, GatesMixin):
         self.refused: str | None = None  # mock_only and not the mock: the one-line reason
         self._att: ev.AttitudeQuaternion | None = None
         self._pos: ev.LocalPosition | None = None
+        self._v_bias: VelocityBias | None = None
         self._t_ms: int | None = None  # time_boot_ms of the last control step
         # bridging between state samples ([predictor] bridge_hz; companion/core/predictor.py)
         self.bridge_hz = cfg.predictor.bridge_hz if self.pp is not None else 0.0
@@ -205,6 +207,11 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin, GatesMixin):
         self._control(self._pos, e.t_s, target, out)
 
     def _on_position(self, e: ev.LocalPosition, out: list[Action]) -> None:
+        tau = self.cfg.vehicle.velocity_bias_tau_s
+        if tau > 0.0:  # v consistent with p below 1 / tau (companion/flight/velocity.py)
+            self._v_bias, v = consistent_velocity(self._v_bias, tau, e.time_boot_ms / 1000.0,
+                                                  e.p_ned_m, e.v_ned_m_s)
+            e = dataclasses.replace(e, v_ned_m_s=v)
         self._pos = e
         self._clock(e.time_boot_ms)
         t = e.time_boot_ms / 1000.0
