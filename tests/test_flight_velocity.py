@@ -91,3 +91,22 @@ def test_the_bias_stays_within_the_residuals_it_was_fed(steps) -> None:
         prev = (p, v)
         assert math.isfinite(out[0])
         assert abs(s.bias_m_s[0]) <= worst + 1e-9
+
+
+@pytest.mark.parametrize("tau_s", [0.0, 0.5])
+def test_the_flight_core_flies_on_the_consistent_velocity_only_when_asked(tau_s: float) -> None:
+    """[vehicle] velocity_bias_tau_s reaches the flight core: fed positions moving at 1 m/s north
+    with a velocity that says 1.2 m/s, it holds 1.0 m/s after 3 s with the filter, 1.2 without."""
+    from companion.config import load_config, replace_section
+    from companion.flight import FlightCore
+    from companion.flight.options import FlightOptions
+    from companion.link import events as ev
+
+    cfg = replace_section(load_config("configs/px4_sitl_sik.toml"), "vehicle",
+                          velocity_bias_tau_s=tau_s)
+    core = FlightCore(cfg, FlightOptions(duration_s=1.0, settle_s=0.2))
+    for k in range(int(3.0 / DT)):
+        t = k * DT
+        core.feed(ev.LocalPosition(1000 + round(t * 1000), (t, 0.0, -2.0), (1.2, 0.0, 0.0)))
+    assert core._pos is not None
+    assert core._pos.v_ned_m_s[0] == pytest.approx(1.2 if tau_s == 0.0 else 1.0, abs=0.01)
