@@ -110,3 +110,21 @@ def test_the_flight_core_flies_on_the_consistent_velocity_only_when_asked(tau_s:
         core.feed(ev.LocalPosition(1000 + round(t * 1000), (t, 0.0, -2.0), (1.2, 0.0, 0.0)))
     assert core._pos is not None
     assert core._pos.v_ned_m_s[0] == pytest.approx(1.2 if tau_s == 0.0 else 1.0, abs=0.01)
+
+
+def test_a_position_reset_is_not_learnt_as_velocity() -> None:
+    """EKF2 moving its position 5 m in one sample (a GNSS reset) is a residual of ~110 m/s: the
+    bias keeps what it had instead of putting ~10 m/s into the velocity for tau."""
+    _, s = fly(0.5, circle_v, circle, n=100)
+    assert s is not None
+    t = s.t_s + DT
+    jumped = tuple(circle(t)[i] + (5.0, 0.0, 0.0)[i] for i in range(3))
+    after, v = consistent_velocity(s, 0.5, t, jumped, circle_v(t))  # type: ignore[arg-type]
+    assert after.bias_m_s == s.bias_m_s
+    assert math.dist(v, circle_v(t)) < 2e-3
+
+
+def test_a_velocity_at_the_message_bound_stays_within_it() -> None:
+    s = VelocityBias(0.0, (0.0, 0.0, 0.0), (999.9, 0.0, 0.0), (0.5, 0.0, 0.0))
+    _, v = consistent_velocity(s, 1.0, 0.05, (50.0, 0.0, 0.0), (999.9, 0.0, 0.0))
+    assert v[0] == 1000.0  # companion.link.events.MAX_SPEED_M_S: a LocalPosition can carry it

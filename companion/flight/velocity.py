@@ -22,8 +22,15 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+from companion.link.events import MAX_SPEED_M_S
+
 Vec3 = tuple[float, float, float]
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
+#: a residual beyond this on any axis is a position reset or a glitch (EKF2's GNSS reset, a bad
+#: sample), not the disagreement the bias removes: sample to sample it was at most 0.82 m/s
+#: (99.9 % below 0.78) in three PX4 SITL flights through sik57600.  Learnt, a 5 m reset in one
+#: 45 ms step would put ~10 m/s into the velocity for about tau
+MAX_RESIDUAL_M_S = 2.0
 
 
 class VelocityBias(NamedTuple):
@@ -37,19 +44,18 @@ def consistent_velocity(s: VelocityBias | None, tau_s: float, t_s: float, p_ned_
                         v_ned_m_s: Vec3) -> tuple[VelocityBias, Vec3]:
     """(new state, the velocity to fly on) for a sample taken at ``t_s`` (autopilot seconds).
 
-    The first sample, a sample not newer than the last (a repeat, or a reboot's clock) and a gap
-    longer than ``tau_s`` (the displacement then spans what the bias should not learn from:
-    a reset, a lost stream) restart the residual from that sample and keep the bias.
+    The first sample, a sample not newer than the last (a repeat, or a reboot's clock), a gap
+    longer than ``tau_s`` (a lost stream) and a residual beyond MAX_RESIDUAL_M_S (a reset)
+    restart the residual from that sample and keep the bias.  The result stays within the
+    bound a LOCAL_POSITION_NED velocity is held to (companion/link/events.py).
     """
-    if s is None:
-        return VelocityBias(t_s, p_ned_m, v_ned_m_s), v_ned_m_s
-    b = s.bias_m_s
-    dt = t_s - s.t_s
-    if 0.0 < dt <= tau_s:
-        c = 1.0 - math.exp(-dt / tau_s)
-        b = tuple(b[i] + c * ((p_ned_m[i] - s.p_ned_m[i]) / dt  # type: ignore[assignment]
-                              - 0.5 * (v_ned_m_s[i] + s.v_ned_m_s[i]) - b[i]) for i in range(3))
-    if dt == 0.0 and p_ned_m == s.p_ned_m:  # the same sample again: nothing new
-        return s, (v_ned_m_s[0] + b[0], v_ned_m_s[1] + b[1], v_ned_m_s[2] + b[2])
-    return (VelocityBias(t_s, p_ned_m, v_ned_m_s, b),
-            (v_ned_m_s[0] + b[0], v_ned_m_s[1] + b[1], v_ned_m_s[2] + b[2]))
+    b = s.bias_m_s if s is not None else ZERO3
+    dt = t_s - s.t_s if s is not None else 0.0
+    if s is not None and 0.0 < dt <= tau_s:
+        resid = tuple((p_ned_m[i] - s.p_ned_m[i]) / dt - 0.5 * (v_ned_m_s[i] + s.v_ned_m_s[i])
+                      for i in range(3))
+        if max(abs(r) for r in resid) <= MAX_RESIDUAL_M_S:
+            c = 1.0 - math.exp(-dt / tau_s)
+            b = tuple(b[i] + c * (resid[i] - b[i]) for i in range(3))  # type: ignore[assignment]
+    v = tuple(min(max(v_ned_m_s[i] + b[i], -MAX_SPEED_M_S), MAX_SPEED_M_S) for i in range(3))
+    return VelocityBias(t_s, p_ned_m, v_ned_m_s, b), v  # type: ignore[return-value]
