@@ -75,16 +75,20 @@ def test_first_sample_repeat_and_gap_keep_the_bias_and_learn_nothing() -> None:
     assert back.bias_m_s == (0.1, 0.0, 0.0) and back.t_s == 2.0
 
 
-@given(st.lists(st.tuples(st.floats(0.001, 0.2), st.floats(-50, 50), st.floats(-20, 20)),
+@given(st.lists(st.tuples(st.floats(0.001, 0.2), st.floats(-3, 3), st.floats(-3, 3)),
                 min_size=2, max_size=60))
 def test_the_bias_stays_within_the_residuals_it_was_fed(steps) -> None:
-    """A low-pass: never beyond the largest residual (no overshoot, no blow-up)."""
+    """A low-pass: never beyond the largest residual (no overshoot, no blow-up).  The position
+    moves at up to 3 m/s against a velocity of up to 3 m/s: residuals both sides of the reset
+    bound."""
     s: VelocityBias | None = None
     t = 0.0
+    p = 0.0
     worst = 0.0
     prev = None
-    for dt, p, v in steps:
+    for dt, rate, v in steps:
         t += dt
+        p += rate * dt
         if prev is not None:
             worst = max(worst, abs((p - prev[0]) / dt - 0.5 * (v + prev[1])))
         s, out = consistent_velocity(s, 1.0, t, (p, 0.0, 0.0), (v, 0.0, 0.0))
