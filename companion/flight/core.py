@@ -198,6 +198,13 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin, GatesMixin):
         """Between state samples: a control step on the predictor's bridge, at bridge_hz."""
         if self._now_s is None or e.t_s > self._now_s:
             self._now_s = e.t_s
+        if e.step and self._pos is not None:
+            # the stream PX4 needs to enter and stay in OFFBOARD goes out on the autopilot's
+            # clock, not only when a state sample arrives: a downlink gap must not starve it
+            if self.phase in ("entry", "offboard", "arming"):
+                self._entry_setpoint(e.t_s, out)
+            elif self.phase == "flying" and self.sub_phase == "spoolup":
+                self._spool_send(e.t_s, out)
         flying = self.phase == "flying" or (self._land_not_taken() and self._airborne_control())
         if self.bridge_hz <= 0.0 or not flying or self._pos is None or not e.step \
                 or self._t_ctl_s is None or e.t_s - self._t_ctl_s < 1.0 / self.bridge_hz - 1e-9:

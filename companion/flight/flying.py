@@ -135,15 +135,22 @@ class FlyingMixin:
             self._ctl = None
             out.append(NoteAction("phase", f"lift-off at {sp.thrust_n(t):.1f} N; climbing"))
             return True
-        thrust = sp.thrust_n(t)
-        if self._last_sent_thrust_n is None or \
-                abs(thrust - self._last_sent_thrust_n) >= max(self.cfg.trigger.thrust_deviation_n,
-                                                               0.05 * sp.hover_n) or \
-                t - (self._last_tx_s or t) >= self.cfg.trigger.max_silence_s - 1e-9:
-            self._send(t, ZERO3, thrust, "spoolup", out)
+        self._spool_send(t, out)
         out.append(StepAction(t, {"t_s": t, "phase": "spoolup", "p_ned_m": e.p_ned_m,
                                   "thrust_n": self._last_sent_thrust_n}))
         return False
+
+    def _spool_send(self, t: float, out: list[Action]) -> None:
+        """The ramp's thrust, streamed as the entry setpoints are (every ``entry_period_s``):
+        on the ground PX4 still leaves OFFBOARD 1 s after the last setpoint *arrived*, and a
+        sparser ramp (one setpoint per 0.5 N step, ~4.5 per second) lost all of them to one
+        burst of sik57600_lossy (benchmarks/link_error_budget.py, 2 flights of 24)."""
+        sp = self._spool
+        assert sp is not None
+        last = self._last_tx_s
+        if self._last_sent_thrust_n is None or last is None or \
+                t - last >= self.opt.entry_period_s - 1e-9:
+            self._send(t, ZERO3, sp.thrust_n(t), "spoolup", out)
 
     def _reference(self, t: float, target: Any, out: list[Action]) -> tuple[Vec3, Vec3, Vec3 | None]:
         """(p_d, its velocity, Measurement.v_ref) for this step, per sub-phase."""
