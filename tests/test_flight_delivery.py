@@ -45,6 +45,35 @@ def test_attempts_are_capped_until_the_link_starves() -> None:
     assert g.due(1.4)  # 0.5 s without a confirmation: no limit
 
 
+def test_an_echo_of_a_superseded_setpoint_says_when_the_link_last_worked() -> None:
+    """Events faster than the round trip: the echo names a setpoint sent before the newest."""
+    g = DeliveryGuard(0.05, 2, 0.5, rtt_s=0.13)
+    for k in range(10):  # 20 per second
+        g.on_send(0.05 * k, (0.1 * k, 0.0, 0.0), False)
+    g.on_echo((0.1 * 7, 0.0, 0.0))  # setpoint 7 (sent at 0.35) arrived; 8 and 9 are on the way
+    assert g.confirmed_t_s == pytest.approx(0.35) and not g.confirmed and g.echoes_matched_older == 1
+    assert not g.keepalive_due(0.5)
+    g.on_echo((0.1 * 2, 0.0, 0.0))  # an older one still: it says nothing newer
+    assert g.confirmed_t_s == pytest.approx(0.35)
+
+
+def test_of_equal_rates_the_oldest_send_is_taken() -> None:
+    g = DeliveryGuard(0.05, 2, 0.5)
+    g.on_send(0.0, (0.3, 0.0, 0.0), False)
+    g.on_send(0.2, (0.3, 0.0, 0.0), True)  # a resend of it
+    g.on_send(0.3, (0.5, 0.0, 0.0), False)
+    g.on_echo((0.3, 0.0, 0.0))
+    assert g.confirmed_t_s == 0.0  # never later than the truth
+
+
+def test_an_echo_of_a_setpoint_older_than_com_of_loss_t_is_not_matched() -> None:
+    g = DeliveryGuard(0.05, 2, 0.5)
+    g.on_send(0.0, (0.3, 0.0, 0.0), False)
+    g.on_send(1.5, (0.5, 0.0, 0.0), False)
+    g.on_echo((0.3, 0.0, 0.0))
+    assert g.confirmed_t_s is None and g.recent == [(as_float32((0.5, 0.0, 0.0)), 1.5)]
+
+
 def test_loss_estimate_brings_the_keepalive_forward() -> None:
     g = DeliveryGuard(0.05, 2, 0.5, rtt_s=0.06)
     g.on_send(0.0, (0.1, 0.0, 0.0), False)

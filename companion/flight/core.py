@@ -362,7 +362,8 @@ class FlightCore(FlyingMixin, CommandsMixin, SafetyMixin, GatesMixin):
                   "safety_trip": self.trip.reason if self.trip else None,
                   "resends": self.metrics.sent_by_cause.get("resend", 0),
                   "echoes": {"seen": self.delivery.echoes_seen,
-                             "matched": self.delivery.echoes_matched}})
+                             "matched": self.delivery.echoes_matched,
+                             "matched_older": self.delivery.echoes_matched_older}})
         return s
 
 

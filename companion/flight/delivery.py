@@ -3,8 +3,10 @@
 PX4 streams ATTITUDE_TARGET on its onboard link (10 Hz) once a new body-rate setpoint has
 reached its rate controller, with the rates it took (its thrust and time_boot_ms belong to an
 older attitude setpoint, so only the rates are compared, as float32: what the wire carries).
-An echo that matches the last setpoint sent confirms it; none within ``rtt + echo period +
-margin`` (autopilot seconds, the RTT from TIMESYNC, companion/link/timesync.py; the echo period
+An echo that matches the last setpoint sent confirms it; one that matches an older setpoint of
+the last second (events faster than the round trip: over a SiK radio 15 of 16 echoes name a
+setpoint that has been superseded since) says that one arrived, and the keep-alive below counts
+from it; none within ``rtt + echo period + margin`` (autopilot seconds, the RTT from TIMESYNC, companion/link/timesync.py; the echo period
 is ``1 / [link] echo_hz`` when a downlink plan asked for that rate, else PX4's 0.1 s) means the
 setpoint or its echo was lost, and the held setpoint goes out again with cause ``resend``:
 
@@ -30,7 +32,7 @@ from __future__ import annotations
 
 import math
 import struct
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from companion.link.downlink import ECHO_HZ
@@ -46,6 +48,10 @@ MAX_ATTEMPTS_PER_WINDOW = 8
 # keep-alive attempts that cannot wait for an echo go out this far apart (PX4's default echo
 # period, whatever rate the echo was asked for: MAX_ATTEMPTS_PER_WINDOW of them fit in 1 s), s
 ATTEMPT_SPACING_S = ECHO_PERIOD_S
+# an echo may name any setpoint sent within this long (beyond COM_OF_LOSS_T it proves nothing
+# useful), and at most this many of them are kept
+RECENT_S = OFFBOARD_LOSS_S
+MAX_RECENT = 128
 
 
 def as_float32(values: tuple[float, float, float]) -> tuple[float, float, float]:
@@ -72,6 +78,9 @@ class DeliveryGuard:
     loss: float = 0.02  # estimated chance that a setpoint or its echo is lost
     _resolved: bool = True  # the current setpoint's outcome is in ``loss`` already
     echo_period_s: float = ECHO_PERIOD_S  # ATTITUDE_TARGET's period ([link] echo_hz), s
+    echoes_matched_older: int = 0  # echoes of a setpoint sent before the newest one
+    # (float32 rates, send time) of the setpoints sent within the last RECENT_S, oldest first
+    recent: list[tuple[tuple[float, float, float], float]] = field(default_factory=list)
 
     def on_send(self, t_s: float, omega_frd_rad_s: tuple[float, float, float],
                 resend: bool) -> None:
@@ -82,6 +91,10 @@ class DeliveryGuard:
             self.resends = 0
         self.sent_rates, self.sent_t_s, self.confirmed = rates, t_s, False
         self._resolved = False
+        self.recent.append((rates, t_s))
+        while self.recent and (len(self.recent) > MAX_RECENT
+                               or self.recent[0][1] < t_s - RECENT_S):
+            self.recent.pop(0)
 
     def on_echo(self, omega_frd_rad_s: tuple[float, float, float]) -> None:
         self.echoes_seen += 1
@@ -93,6 +106,18 @@ class DeliveryGuard:
             if not self._resolved:
                 self._resolved = True
                 self.loss *= 1.0 - LOSS_GAIN
+            return
+        # an echo of an older setpoint: a newer one was sent before the echo came back (events
+        # faster than the round trip), but this one arrived, so PX4's COM_OF_LOSS_T restarted
+        # then.  Of equal rates (a resend, a keep-alive) the oldest is taken: never later than
+        # the truth.
+        rates = as_float32(omega_frd_rad_s)
+        after = self.confirmed_t_s if self.confirmed_t_s is not None else -math.inf
+        for r, t in self.recent:
+            if t > after and r == rates:
+                self.confirmed_t_s = t
+                self.echoes_matched_older += 1
+                return
 
     def timeout_s(self) -> float:
         return self.rtt_s + self.echo_period_s + self.margin_s
