@@ -6,9 +6,10 @@ older attitude setpoint, so only the rates are compared, as float32: what the wi
 An echo that matches the last setpoint sent confirms it; one that matches an older setpoint of
 the last second (events faster than the round trip: over a SiK radio 15 of 16 echoes name a
 setpoint that has been superseded since) says that one arrived, and the keep-alive below counts
-from it; none within ``rtt + echo period + margin`` (autopilot seconds, the RTT from TIMESYNC, companion/link/timesync.py; the echo period
-is ``1 / [link] echo_hz`` when a downlink plan asked for that rate, else PX4's 0.1 s) means the
-setpoint or its echo was lost, and the held setpoint goes out again with cause ``resend``:
+from it; none within ``rtt + echo period + margin`` (autopilot seconds, the RTT from TIMESYNC,
+companion/link/timesync.py; the echo period is ``1 / [link] echo_hz`` when a downlink plan asked
+for that rate, else PX4's 0.1 s) means the setpoint or its echo was lost, and the held setpoint
+goes out again with cause ``resend``:
 
 * at most ``attempts`` resends per setpoint while a setpoint was confirmed within the last
   ``max_silence_s``;
